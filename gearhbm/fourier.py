@@ -1,0 +1,87 @@
+"""Real Fourier basis on one period, the building blocks of alternating frequency/time.
+
+A signal with R harmonics of the fundamental w0 is stored as 2R+1 coefficients
+    [a0, a1, b1, a2, b2, ..., aR, bR],   x(tau) = a0 + sum_k a_k cos(k tau) + b_k sin(k tau),
+with tau = w0 t in [0, 2 pi). Samples are taken at tau_j = 2 pi j / Q, j = 0..Q-1.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import ConfigError
+
+
+def n_coefficients(R: int) -> int:
+    return 2 * R + 1
+
+
+def check_sizes(R: int, Q: int, field_R="hbm.harmonics", field_Q="hbm.time_points"):
+    if not isinstance(R, (int, np.integer)) or isinstance(R, bool) or R < 1:
+        raise ConfigError(field_R, R, "an integer >= 1")
+    if not isinstance(Q, (int, np.integer)) or isinstance(Q, bool) or Q < 2 * R + 1:
+        raise ConfigError(field_Q, Q, f"an integer >= 2R+1 = {2 * R + 1}")
+
+
+def sample_angles(Q: int) -> np.ndarray:
+    return 2 * np.pi * np.arange(Q) / Q
+
+
+def synthesis_matrix(R: int, Q: int) -> np.ndarray:
+    """E (Q x 2R+1): samples = E @ coefficients (the inverse DFT)."""
+    tau = sample_angles(Q)
+    cols = [np.ones(Q)]
+    for k in range(1, R + 1):
+        cols += [np.cos(k * tau), np.sin(k * tau)]
+    return np.stack(cols, axis=1)
+
+
+def analysis_matrix(R: int, Q: int) -> np.ndarray:
+    """A (2R+1 x Q): coefficients = A @ samples; exact for trigonometric polynomials of degree < Q/2."""
+    E = synthesis_matrix(R, Q)
+    A = E.T * (2.0 / Q)
+    A[0] = 1.0 / Q
+    return A
+
+
+def derivative_matrix(R: int) -> np.ndarray:
+    """D (2R+1 x 2R+1): coefficients of d/dtau; exact."""
+    D = np.zeros((2 * R + 1, 2 * R + 1))
+    for k in range(1, R + 1):
+        c, s = 2 * k - 1, 2 * k
+        D[c, s] = k      # d/dtau (b_k sin) = k b_k cos
+        D[s, c] = -k     # d/dtau (a_k cos) = -k a_k sin
+    return D
+
+
+def harmonic_orders(R: int) -> np.ndarray:
+    """k of each coefficient slot (0 for the mean)."""
+    return np.concatenate([[0], np.repeat(np.arange(1, R + 1), 2)])
+
+
+def amplitudes(coeffs: np.ndarray) -> np.ndarray:
+    """A_k = sqrt(a_k^2 + b_k^2), k = 1..R, for coefficient vectors along the last axis."""
+    c = np.asarray(coeffs, dtype=float)
+    return np.hypot(c[..., 1::2], c[..., 2::2])
+
+
+def coefficients_from_samples(samples: np.ndarray, R: int) -> np.ndarray:
+    """Least-squares-exact real Fourier coefficients (2R+1) of equally spaced samples over one period."""
+    x = np.asarray(samples, dtype=float)
+    Q = x.shape[-1]
+    if Q < 2 * R + 1:
+        raise ValueError(f"{Q} samples cannot resolve {R} harmonics")
+    F = np.fft.rfft(x, axis=-1) / Q
+    out = np.zeros(x.shape[:-1] + (2 * R + 1,))
+    out[..., 0] = F[..., 0].real
+    out[..., 1::2] = 2 * F[..., 1:R + 1].real
+    out[..., 2::2] = -2 * F[..., 1:R + 1].imag
+    return out
+
+
+def evaluate(coeffs: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """x(tau) for coefficient vectors along the last axis (any tau, not only the sample grid)."""
+    c = np.asarray(coeffs, dtype=float)
+    R = (c.shape[-1] - 1) // 2
+    tau = np.asarray(tau, dtype=float)
+    k = np.arange(1, R + 1)[:, None]
+    return c[..., :1] + c[..., 1::2] @ np.cos(k * tau) + c[..., 2::2] @ np.sin(k * tau)
