@@ -85,3 +85,56 @@ def evaluate(coeffs: np.ndarray, tau: np.ndarray) -> np.ndarray:
     tau = np.asarray(tau, dtype=float)
     k = np.arange(1, R + 1)[:, None]
     return c[..., :1] + c[..., 1::2] @ np.cos(k * tau) + c[..., 2::2] @ np.sin(k * tau)
+
+
+def product_operator(R: int) -> np.ndarray:
+    """T (nc*nc x 4R+1) with vec(A diag(w) E) = T @ (coefficients of w up to order 2R).
+
+    A diag(w) E is the matrix of "multiply by w, then truncate to R harmonics". Because
+    cos(a t) cos(b t) = [cos((a-b) t) + cos((a+b) t)] / 2 (and likewise for the other products) holds
+    sample by sample, the identity is exact for the discrete transforms: the AFT Jacobian needs only
+    the 4R+1 discrete Fourier coefficients of w instead of a Q-point triple product.
+    Coefficients of w use the layout of :func:`analysis_matrix` with 2R harmonics; vec is row-major.
+    """
+    nc, nw = 2 * R + 1, 4 * R + 1
+
+    def slot(k, kind):  # coefficient index of cos(k t) (kind 0) or sin(k t) (kind 1) in w
+        return 0 if k == 0 else 2 * k - 1 + kind
+
+    T = np.zeros((nc, nc, nw))
+
+    def basis(i):  # (order, kind) of basis slot i: kind 0 = 1 or cos, 1 = sin
+        return (0, 0) if i == 0 else ((i + 1) // 2, 0 if i % 2 == 1 else 1)
+
+    for a in range(nc):
+        ka, sa = basis(a)
+        for b in range(nc):
+            kb, sb = basis(b)
+            # row a of A extracts: mean (a = 0) or 2*<., cos/sin(ka t)>; column b of E is cos/sin(kb t).
+            # Entry = mean over samples of w(t) * phi_b(t) * psi_a(t) * (1 if a == 0 else 2).
+            fac = 1.0 if a == 0 else 2.0
+            # phi_b * psi_a as a sum of single harmonics c * cos/sin(k t):
+            terms = []
+            if ka == 0 and kb == 0:
+                terms = [(0, 0, 1.0)]
+            elif ka == 0:
+                terms = [(kb, sb, 1.0)]
+            elif kb == 0:
+                terms = [(ka, sa, 1.0)]
+            else:
+                d, s_ = ka - kb, ka + kb
+                if sa == 0 and sb == 0:      # cos a cos b
+                    terms = [(abs(d), 0, 0.5), (s_, 0, 0.5)]
+                elif sa == 1 and sb == 1:    # sin a sin b
+                    terms = [(abs(d), 0, 0.5), (s_, 0, -0.5)]
+                elif sa == 1 and sb == 0:    # sin a cos b
+                    terms = [(abs(d), 1, 0.5 * np.sign(d)), (s_, 1, 0.5)]
+                else:                        # cos a sin b = sin b cos a
+                    terms = [(abs(d), 1, -0.5 * np.sign(d)), (s_, 1, 0.5)]
+            for k, kind, c in terms:
+                if c == 0 or (k == 0 and kind == 1):
+                    continue
+                # mean of w(t) * cos(k t) = w_cos_k / 2 (k > 0) or w_0 (k = 0); same for sin.
+                weight = 1.0 if k == 0 else 0.5
+                T[a, b, slot(k, kind)] += fac * c * weight
+    return T.reshape(nc * nc, nw)

@@ -1,0 +1,442 @@
+"""Pseudo-arclength (Keller) continuation of harmonic-balance solutions in any scalar parameter.
+
+y = [x, lam]. Predictor: y + ds t along the unit tangent t of the branch. Corrector: Newton on
+    r(x, P(lam)) = 0,   t . (y - y_pred) = 0,
+which stays regular at folds, so turning points are passed without switching the control
+parameter (the paper's Eq. 14o). The step adapts to the Newton iteration count and to the angle
+between successive tangents. Along the branch three test functions are watched:
+
+* fold: the lam-component of the tangent changes sign;
+* branch point: det([J_y; t^T]) changes sign (it does not at a fold);
+* stability: the number of Floquet multipliers outside the unit circle changes; the crossing
+  multiplier types it (+1 fold or branch point, -1 period doubling, complex Neimark-Sacker).
+
+Each detected point is located by regula falsi on the arclength from the last point, stored with
+the branch, and the branch keeps every computed point if it ends early (status and message say why).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ConfigError, ContinuationError, ConvergenceError
+from .hbm import HarmonicBalance
+from .results import Branch, SpecialPoint, paper_rms
+
+CORRECTORS = ("newton", "rootfinder", "ipopt")
+
+
+@dataclass(frozen=True)
+class ContinuationOptions:
+    """Step control and corrector settings.
+
+    ds : initial arclength step (in the scaled (x, lam) space); ds_min, ds_max its bounds.
+    max_steps : hard limit on accepted steps.
+    tol : Newton tolerance on the scaled HB residual (inf-norm).
+    max_newton : iterations per corrector call; newton_fast / newton_slow: iteration counts
+        below/above which the step grows/shrinks.
+    max_angle : largest angle (degrees) between consecutive tangents before a step is rejected.
+    corrector : "newton" (damped Newton on the CasADi residual and Jacobian), "rootfinder"
+        (casadi.rootfinder, Newton plugin) or "ipopt" (casadi.nlpsol).
+    locate : refine special points (regula falsi) instead of only bracketing them.
+    locate_tol : tolerance on the located parameter value.
+    """
+
+    ds: float = 0.01
+    ds_min: float = 1e-6
+    ds_max: float = 0.05
+    max_steps: int = 20000
+    tol: float = 1e-10
+    max_newton: int = 12
+    newton_fast: int = 3
+    newton_slow: int = 7
+    max_angle: float = 20.0
+    corrector: str = "newton"
+    locate: bool = True
+    locate_tol: float = 1e-7
+
+    def __post_init__(self):
+        def num(name, v, lo, hi=math.inf, incl=False):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                    or not (lo <= v if incl else lo < v) or v > hi:
+                raise ConfigError(f"continuation.{name}", v, f"a number in {'[' if incl else '('}{lo}, {hi}]")
+        num("ds_min", self.ds_min, 0.0)
+        num("ds_max", self.ds_max, self.ds_min)
+        num("ds", self.ds, self.ds_min, self.ds_max, incl=True)
+        num("tol", self.tol, 0.0, 1e-3)
+        num("max_angle", self.max_angle, 0.0, 90.0)
+        num("locate_tol", self.locate_tol, 0.0, 1.0)
+        for name in ("max_steps", "max_newton", "newton_fast", "newton_slow"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ConfigError(f"continuation.{name}", v, "an integer >= 1")
+        if self.corrector not in CORRECTORS:
+            raise ConfigError("continuation.corrector", self.corrector, f"one of {CORRECTORS}")
+
+
+class ContinuationInterrupted(KeyboardInterrupt):
+    """Ctrl-C during continuation; ``.branch`` holds every point computed so far."""
+
+    def __init__(self, branch):
+        super().__init__("continuation interrupted")
+        self.branch = branch
+
+
+class _Problem:
+    """The extended system r(x, base + lam * direction) = 0 and its Jacobian [J_x, J_lam]."""
+
+    def __init__(self, hb: HarmonicBalance, base, direction):
+        self.hb, self.base, self.dir = hb, np.asarray(base, float), np.asarray(direction, float)
+        self.n = hb.n
+
+    def P(self, lam):
+        return self.base + lam * self.dir
+
+    def eval(self, y):
+        r, Jx, jl = self.hb.jacobian(y[:-1], self.P(y[-1]), self.dir)
+        return r, np.hstack([Jx, jl[:, None]])
+
+
+def _newton(prob: _Problem, y0, t, y_pred, opts: ContinuationOptions):
+    """Newton on [r; t.(y - y_pred)] = 0. Returns (y, J_y at y, iterations) or raises."""
+    y = y0.copy()
+    for it in range(opts.max_newton + 1):
+        r, J = prob.eval(y)
+        nr = float(np.max(np.abs(r)))
+        arc = float(t @ (y - y_pred))
+        if not np.isfinite(nr):
+            break
+        if nr <= opts.tol and abs(arc) <= max(opts.tol, 1e-12):
+            return y, J, it
+        if it == opts.max_newton:
+            break
+        Ja = np.vstack([J, t[None, :]])
+        try:
+            dy = np.linalg.solve(Ja, -np.concatenate([r, [arc]]))
+        except np.linalg.LinAlgError:
+            break
+        y = y + dy
+    raise ConvergenceError(f"corrector: residual {nr:.2e} after {it} iterations")
+
+
+class _CasadiCorrector:
+    """casadi.rootfinder or nlpsol(ipopt) on the same extended system (built once per problem)."""
+
+    def __init__(self, prob: _Problem, kind: str, opts: ContinuationOptions):
+        import casadi as ca
+        x, P, res = prob.hb.symbolic
+        n = prob.n
+        y = ca.MX.sym("y", n + 1)
+        par = ca.MX.sym("par", 2 * len(prob.base) + 2 * (n + 1))
+        m = len(prob.base)
+        base, d = par[:m], par[m:2 * m]
+        yp, t = par[2 * m:2 * m + n + 1], par[2 * m + n + 1:]
+        rfun = ca.Function("r", [x, P], [res])
+        eqs = ca.vertcat(rfun(y[:n], base + y[n] * d), ca.dot(t, y - yp))
+        self.kind, self.prob, self.opts = kind, prob, opts
+        if kind == "rootfinder":
+            g = ca.Function("aug", [y, par], [eqs])
+            self.solver = ca.rootfinder("corrector", "newton", g,
+                                        {"abstol": opts.tol * 1e-2, "max_iter": opts.max_newton,
+                                         "error_on_fail": False})
+        else:
+            nlp = {"x": y, "p": par, "f": 0.5 * ca.sumsqr(y - yp), "g": eqs}
+            self.solver = ca.nlpsol("corrector", "ipopt", nlp,
+                                    {"ipopt.print_level": 0, "print_time": False,
+                                     "ipopt.tol": opts.tol * 1e-2, "ipopt.max_iter": 50 * opts.max_newton,
+                                     "ipopt.sb": "yes"})
+
+    def __call__(self, y0, t, y_pred):
+        par = np.concatenate([self.prob.base, self.prob.dir, y_pred, t])
+        if self.kind == "rootfinder":
+            y = np.asarray(self.solver(y0, par)).ravel()
+        else:
+            sol = self.solver(x0=y0, p=par, lbg=0, ubg=0)
+            y = np.asarray(sol["x"]).ravel()
+        it = int(self.solver.stats().get("iter_count", 0))
+        # Never trust the success flag alone (casadi issue 3737): re-check the residual.
+        r, J = self.prob.eval(y)
+        if not (np.all(np.isfinite(y)) and np.max(np.abs(r)) <= 10 * self.opts.tol
+                and abs(t @ (y - y_pred)) <= 1e-8):
+            raise ConvergenceError(f"{self.kind} corrector: residual {np.max(np.abs(r)):.2e}")
+        return y, J, it
+
+
+def _tangent(J, t_prev):
+    """Unit null vector of J (n x n+1), oriented like t_prev."""
+    Ja = np.vstack([J, t_prev[None, :]])
+    t = np.linalg.solve(Ja, np.concatenate([np.zeros(J.shape[0]), [1.0]]))
+    t /= np.linalg.norm(t)
+    return t if t @ t_prev >= 0 else -t
+
+
+def _bp_test(J, t):
+    return float(np.sign(np.linalg.det(np.vstack([J, t[None, :]]))))
+
+
+def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 0.2,
+                 stop: float = 2.6, *, options: ContinuationOptions | None = None,
+                 stability=None, P0=None, x0=None, Lambda: float | None = None,
+                 progress=None) -> Branch:
+    """Follow a branch of periodic solutions from ``start`` to ``stop`` in ``parameter``.
+
+    Parameters
+    ----------
+    hb : HarmonicBalance
+    parameter : "Lambda" or any name of the model's parameter vector or its aliases
+        (kappa, phase, b, damping_scale, load_scale, W12, f1, ...).
+    start, stop : parameter range; the branch starts at ``start`` and ends when it crosses ``stop``
+        (or leaves the range backwards, or a limit is hit: see ``Branch.status``).
+    stability : FloquetOptions or None (no stability).
+    P0 : parameter vector for the other parameters (default: the model's, at ``Lambda``).
+    x0 : starting coefficients (default: static equilibrium).
+    Lambda : the fixed mesh frequency when ``parameter`` is not Lambda.
+    progress : callable(value, npoints) called after every accepted step.
+    """
+    opts = options or ContinuationOptions()
+    for name, v in (("continuation.start", start), ("continuation.stop", stop)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ConfigError(name, v, "a finite number")
+    if start == stop:
+        raise ConfigError("continuation.stop", stop, f"a value different from start = {start}")
+    model, layout = hb.model, hb.model.layout
+    if P0 is None:
+        if parameter not in ("Lambda", "Omega") and Lambda is None:
+            raise ConfigError("continuation.Lambda", Lambda, f"a fixed mesh frequency > 0 when continuing in {parameter!r}")
+        P0 = model.P(Lambda if Lambda is not None else start)
+    base, direction = layout.path(parameter, P0)
+    prob = _Problem(hb, base, direction)
+    if parameter in ("Lambda", "Omega") and not (start > 0 and stop > 0):
+        raise ConfigError("continuation.start", start, "Lambda > 0 at both ends of the range")
+
+    floq = None
+    if stability is not None:
+        from .floquet import Floquet
+        floq = Floquet(model, hb.R, period_multiple=hb.m, options=stability)
+
+    t0 = time.perf_counter()
+    sol = hb.solve(P=prob.P(start), x0=x0, tol=opts.tol, raise_on_failure=False)
+    if not sol.success:
+        raise ContinuationError(f"no starting solution at {parameter} = {start}: {sol.message}")
+    y = np.concatenate([sol.x, [start]])
+    sgn = 1.0 if stop > start else -1.0
+    r, J = prob.eval(y)
+    e = np.zeros(len(y))
+    e[-1] = sgn
+    t = _tangent(J, e)
+    corrector = _newton if opts.corrector == "newton" else _CasadiCorrector(prob, opts.corrector, opts)
+
+    def correct(y_start, t_ref, y_pred):
+        if opts.corrector == "newton":
+            return _newton(prob, y_start, t_ref, y_pred, opts)
+        return corrector(y_start, t_ref, y_pred)
+
+    rows = _Rows(hb, prob, floq)
+    rows.add(y, J, 0, 0.0)
+    special = []
+    ds = opts.ds
+    status, message = "completed", ""
+    margin = 1e-9 * max(1.0, abs(stop))
+    try:
+        steps = 0
+        while True:
+            if steps >= opts.max_steps:
+                status, message = "max_steps", f"stopped after {opts.max_steps} steps (continuation.max_steps)"
+                break
+            y_pred = y + ds * t
+            try:
+                y_new, J_new, nit = correct(y_pred, t, y_pred)
+                t_new = _tangent(J_new, t)
+                # The exact dead zone makes the branch only piecewise smooth: at a genuine corner
+                # the angle does not shrink with ds, so below 16 ds_min the step is accepted.
+                angle = math.degrees(math.acos(min(1.0, abs(float(t_new @ t)))))
+                if angle > opts.max_angle and ds > 16 * opts.ds_min:
+                    raise ConvergenceError(f"tangent turned by {angle:.0f} degrees")
+            except (ConvergenceError, np.linalg.LinAlgError) as err:
+                ds *= 0.5
+                if ds < opts.ds_min:
+                    status = "step_too_small"
+                    message = (f"step below ds_min = {opts.ds_min:g} at {parameter} = {y[-1]:.6g}: {err}")
+                    break
+                continue
+            steps += 1
+            # Crossing the end of the range: land exactly on it and stop.
+            lam_new = y_new[-1]
+            if (lam_new - stop) * sgn > margin:
+                frac = (stop - y[-1]) / (lam_new - y[-1]) if lam_new != y[-1] else 1.0
+                try:
+                    y_end = _land(prob, y, t, y_new, stop, opts)
+                    _, J_end = prob.eval(y_end)
+                    new_special = rows.detect(y, t, J, y_end, _tangent(J_end, t), J_end, correct, opts, ds * frac)
+                    rows.add(y_end, J_end, nit, ds * frac)
+                    special += new_special
+                except (ConvergenceError, np.linalg.LinAlgError):
+                    pass
+                break
+            special += rows.detect(y, t, J, y_new, t_new, J_new, correct, opts, ds)
+            rows.add(y_new, J_new, nit, ds)
+            y, t, J = y_new, t_new, J_new
+            if (y[-1] - start) * sgn < -1e-6 * max(1.0, abs(start)):
+                status, message = "left_range", f"branch turned back past start at {parameter} = {y[-1]:.6g}"
+                break
+            if nit <= opts.newton_fast:
+                ds = min(ds * 1.5, opts.ds_max)
+            elif nit >= opts.newton_slow:
+                ds = max(ds * 0.6, opts.ds_min)
+            if progress is not None:
+                progress(float(y[-1]), rows.n)
+    except KeyboardInterrupt:
+        br = rows.branch(parameter, special, "interrupted", "interrupted by the user", t0)
+        raise ContinuationInterrupted(br) from None
+    return rows.branch(parameter, special, status, message, t0)
+
+
+def _land(prob, y, t, y_over, target, opts):
+    """Solve at lam = target exactly, starting from the interpolation between y and y_over."""
+    frac = (target - y[-1]) / (y_over[-1] - y[-1])
+    yg = y + frac * (y_over - y)
+    e = np.zeros(len(y))
+    e[-1] = 1.0
+    yp = yg.copy()
+    yp[-1] = target
+    return _newton(prob, yp, e, yp, opts)[0]
+
+
+class _Rows:
+    """Accumulates branch points and evaluates test functions (stability, folds, branch points)."""
+
+    def __init__(self, hb, prob, floq):
+        self.hb, self.prob, self.floq = hb, prob, floq
+        self.y, self.mu, self.lio, self.stable, self.contact, self.nit, self.ds = [], [], [], [], [], [], []
+        self.n = 0
+        self._last_eval = None
+
+    def stability(self, y):
+        if self.floq is None:
+            return None
+        return self.floq.analyse(y[:-1], self.prob.P(y[-1]))
+
+    def add(self, y, J, nit, ds):
+        fr = self._cached_stability(y)
+        self.y.append(y.copy())
+        self.nit.append(nit)
+        self.ds.append(ds)
+        self.contact.append(self.hb.contact(y[:-1], self.prob.P(y[-1])))
+        if fr is not None:
+            self.mu.append(fr.multipliers)
+            self.lio.append(fr.liouville_error)
+            self.stable.append(fr.stable)
+        self.n += 1
+
+    def _cached_stability(self, y):
+        if self._last_eval is not None and np.array_equal(self._last_eval[0], y):
+            return self._last_eval[1]
+        fr = self.stability(y)
+        self._last_eval = (y.copy(), fr)
+        return fr
+
+    def _n_unstable(self, fr):
+        return int(np.sum(np.abs(fr.multipliers) > 1 + self.floq.options.unstable_tol))
+
+    def detect(self, ya, ta, Ja, yb, tb, Jb, correct, opts, ds):
+        """Special points between the accepted points a and b (a = last row)."""
+        out = []
+        fold = ta[-1] * tb[-1] < 0
+        if fold:
+            out.append(self._locate("fold", ya, ta, ds, correct, opts, lambda y, J, t: t[-1]))
+        if not fold and _bp_test(Ja, ta) != _bp_test(Jb, tb):
+            out.append(self._locate("branch_point", ya, ta, ds, correct, opts,
+                                    lambda y, J, t: np.linalg.det(np.vstack([J, t[None, :]]))))
+        if self.floq is not None:
+            fa = self._cached_stability(ya) if self.n else None
+            fa = fa if fa is not None else self.stability(ya)
+            fb = self.stability(yb)
+            self._last_eval = (yb.copy(), fb)
+            na, nb = self._n_unstable(fa), self._n_unstable(fb)
+            if na != nb:
+                k = min(na, nb)  # index (descending modulus) of the multiplier that crosses
+
+                def psi(y, J, t):
+                    mu = self.stability(y).multipliers
+                    return float(np.sort(np.abs(mu))[::-1][k] - 1 - self.floq.options.unstable_tol)
+                sp = self._locate("stability", ya, ta, ds, correct, opts, psi)
+                fr = self.stability(np.concatenate([sp.x, [sp.param]]))
+                mu = fr.multipliers[np.argmin(np.abs(np.abs(fr.multipliers) - 1))]
+                from .floquet import classify_crossing
+                kind = classify_crossing(mu)
+                sp.multiplier = complex(mu)
+                if kind == "fold":
+                    if fold:
+                        out[0].multiplier = complex(mu)
+                        return out  # the same event as the located fold
+                    kind = "branch_point"
+                sp.kind = kind
+                out.append(sp)
+        return out
+
+    def _locate(self, kind, ya, ta, ds, correct, opts, test):
+        """Regula falsi (Illinois) on the arclength s in (0, ds) for a sign change of `test`."""
+        def at(s):
+            yp = ya + s * ta
+            y, J, _ = correct(yp, ta, yp)
+            t = _tangent(J, ta)
+            return y, float(test(y, J, t))
+        s_lo, s_hi = 0.0, ds
+        y_lo, f_lo = ya, None
+        y_hi = None
+        located = False
+        try:
+            _, J0 = self.prob.eval(ya)
+            f_lo = float(test(ya, J0, _tangent(J0, ta)))
+            y_hi, f_hi = at(s_hi)
+            side = 0
+            for _ in range(60):
+                if abs(y_hi[-1] - y_lo[-1]) < opts.locate_tol or f_lo * f_hi > 0:
+                    located = f_lo * f_hi <= 0
+                    break
+                s = s_hi - f_hi * (s_hi - s_lo) / (f_hi - f_lo) if f_hi != f_lo else 0.5 * (s_lo + s_hi)
+                if not (s_lo < s < s_hi):
+                    s = 0.5 * (s_lo + s_hi)
+                y_m, f_m = at(s)
+                if f_m * f_hi < 0:
+                    s_lo, y_lo, f_lo = s_hi, y_hi, f_hi
+                    if side == -1:
+                        f_lo *= 0.5
+                    side = -1
+                else:
+                    if side == 1:
+                        f_lo *= 0.5
+                    side = 1
+                s_hi, y_hi, f_hi = s, y_m, f_m
+            else:
+                located = True
+        except (ConvergenceError, np.linalg.LinAlgError):
+            located = False
+        yb = y_hi if (located and y_hi is not None) else ya
+        rms = paper_rms(_amps(self.hb, yb[:-1]))
+        return SpecialPoint(kind=kind, index=self.n - 1, param=float(yb[-1]), x=yb[:-1].copy(),
+                            rms=rms, located=located)
+
+    def branch(self, parameter, special, status, message, t0) -> Branch:
+        Y = np.array(self.y)
+        has_f = self.floq is not None and len(self.mu) == len(self.y)
+        return Branch(
+            parameter=parameter, param=Y[:, -1], x=Y[:, :-1], n_mesh=self.hb.n_mesh,
+            harmonics=self.hb.R, period_multiple=self.hb.m, ratio_den=self.hb.q,
+            stable=np.array(self.stable) if has_f else None,
+            multipliers=np.array(self.mu) if has_f else None,
+            liouville_error=np.array(self.lio) if has_f else None,
+            contact=np.array(self.contact), n_newton=np.array(self.nit), ds=np.array(self.ds),
+            special_points=sorted(special, key=lambda s: s.index),
+            status=status, message=message or "reached the end of the range",
+            meta={"time_points": self.hb.Q, "smoothing": self.hb.model.smoothing,
+                  "wall_time": time.perf_counter() - t0, "points": len(self.y)},
+        )
+
+
+def _amps(hb, x):
+    from . import fourier
+    return fourier.amplitudes(np.asarray(x).reshape(hb.n_mesh, hb.nc))
