@@ -1,0 +1,228 @@
+"""The ``gearhbm`` command.
+
+    gearhbm run DIR [--only hbm|ni|figures] [--force] [--quiet]
+    gearhbm info DIR | STUDY_TOML | PRESET [--convention paper|physical] [--json]
+    gearhbm check DIR [DIR ...]
+    gearhbm verify DIR [--rtol 1e-6]
+    gearhbm list [--studies DIR]
+
+Exit codes: 0 success, 1 a stage failed or verification found differences, 2 invalid input
+(a bad study file: one line on stderr naming the field, nothing written), 130 interrupted.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from . import __version__
+from .errors import ConfigError, GearHBMError
+
+EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+def _err(msg: str) -> None:
+    sys.stderr.write(f"gearhbm: error: {msg}\n")
+
+
+def _fmt(v, digits: int = 6) -> str:
+    if isinstance(v, float):
+        return f"{v:.{digits}g}"
+    if isinstance(v, list):
+        return "[" + ", ".join(_fmt(x, digits) for x in v) + "]"
+    return str(v)
+
+
+# --- info ------------------------------------------------------------------------------------------
+def _params_for(target: str, convention: str | None):
+    """ModelParams and a description of where they came from (study folder/file or preset)."""
+    from . import parameter_sets
+    from .config import load_study
+    p = Path(target)
+    if p.exists():
+        cfg = load_study(p)
+        if convention is not None:
+            raise ConfigError("--convention", convention, "only with a preset name (a study file sets its own)")
+        src = f"study {cfg.path}"
+        return cfg.params(), src, cfg
+    if parameter_sets._key(target) in parameter_sets.available():
+        return parameter_sets.load_parameter_set(target, convention=convention or "paper"), \
+            f"preset {parameter_sets._key(target)}", None
+    raise ConfigError("info target", target, "a study folder, a study.toml or a preset name "
+                      f"({', '.join(parameter_sets.available())})")
+
+
+def info_text(params, source: str = "") -> str:
+    """Readable report of the dimensionless model (what a user checks first)."""
+    s = params.summary()
+    L = s["n_mesh"]
+    lines = []
+    if source:
+        lines.append(f"source:  {source}")
+    if s.get("label"):
+        lines.append(f"model:   {s['label']}")
+    meta = s.get("meta") or {}
+    if "omega_c" in meta:
+        lines.append(f"omega_c = {meta['omega_c']:.6g} rad/s (characteristic frequency; Lambda = Omega_mesh / omega_c)")
+    if "b_c" in meta:
+        lines.append(f"b_c     = {meta['b_c'] * 1e6:.6g} um (characteristic length; p in units of b_c)")
+    if "convention" in meta:
+        lines.append(f"sign convention: {meta['convention']}")
+    lines.append(f"meshes:  {L}" + (f"   mesh ratio n = {s['mesh_ratio']}   mesh phase Gamma = {s['mesh_phase']:.6g} rad"
+                                     if L == 2 else ""))
+    lines.append("")
+    lines.append("stiffness W (omega_ij^2):")
+    lines += [f"    {_fmt(r)}" for r in s["stiffness_W"]]
+    lines.append("damping C (2 zeta_ij omega_ij):")
+    lines += [f"    {_fmt(r)}" for r in s["damping_C"]]
+    lines.append(f"mean force f:          {_fmt(s['force'])}")
+    lines.append(f"half backlash b:       {_fmt(s['backlash'])}")
+    for i in range(L):
+        ks = s["mesh_stiffness"][i]
+        terms = [f"h={h + 1}: cos {_fmt(c)}, sin {_fmt(d)}" for h, (c, d) in enumerate(ks) if c or d]
+        lines.append(f"stiffness kappa_{i + 1}(t) = 1 + harmonics:  {'; '.join(terms) if terms else 'none'}"
+                     + f"   (min kappa_{i + 1} = {params.min_mesh_stiffness(i):.4g})")
+    for i in range(L):
+        fh = s["force_harmonics"][i]
+        terms = [f"j={j + 1}: cos {_fmt(c)}, sin {_fmt(d)}" for j, (c, d) in enumerate(fh) if c or d]
+        if terms:
+            lines.append(f"force f_{i + 1}(t) harmonics:  {'; '.join(terms)}")
+    lines.append("")
+    lines.append(f"linear natural frequencies (kappa = 1, teeth in contact): {_fmt(s['natural_frequencies'], 5)}")
+    lines.append(f"static mesh force g = W^-1 f:                            {_fmt(s['static_mesh_force_g'], 5)}")
+    lines.append(f"static mesh deflection p = g + b sign(g):                 {_fmt(s['static_deflection_p'], 5)}")
+    return "\n".join(lines)
+
+
+def _cmd_info(args) -> int:
+    params, source, _ = _params_for(args.target, args.convention)
+    if args.json:
+        print(json.dumps(params.summary(), indent=2, default=str))
+    else:
+        print(info_text(params, source))
+    return EXIT_OK
+
+
+# --- run / check / verify ---------------------------------------------------------------------------
+def _cmd_run(args) -> int:
+    from .study import MANIFEST, run_study, stage_summary
+    manifest = run_study(args.directory, only=args.only, force=args.force, progress=not args.quiet)
+    if not args.quiet:
+        print(f"{manifest['study'].get('name') or args.directory}: {manifest['status']} "
+              f"in {manifest['wall_time_s']:.1f} s")
+        print("\n".join(stage_summary(manifest)))
+    failed = [k for k, v in manifest["stages"].items() if v.get("status") == "failed"]
+    if failed:
+        _err(f"stage(s) {', '.join(failed)} failed; details in {Path(args.directory) / MANIFEST}")
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+def _cmd_check(args) -> int:
+    from .study import check_study
+    for d in args.directories:
+        cfg = check_study(d)
+        p = cfg.params()
+        stages = ["hbm"] + ([f"ni_{x}" for x in cfg.ni.directions] if cfg.ni else []) + \
+            (["figures"] if cfg.figures.enabled else [])
+        c = cfg.continuation
+        print(f"{cfg.path}: ok ({p.n_mesh} mesh(es), R = {cfg.hbm.harmonics}, Q = {cfg.hbm.time_points}, "
+              f"{c.parameter} {c.start:g}..{c.stop:g}; stages {', '.join(stages)})")
+    return EXIT_OK
+
+
+def _cmd_verify(args) -> int:
+    from .study import verify_study
+    report = verify_study(args.directory, rtol=args.rtol, progress=not args.quiet)
+    for name, r in report["files"].items():
+        state = "ok  " if r["ok"] else "DIFF"
+        detail = r.get("message") or f"max diff {r.get('max_rel_diff', 0.0):.2g} of column scale"
+        print(f"  {state} {name:22s} {detail}")
+    print(f"{'verified' if report['ok'] else 'NOT verified'}: {report['directory']} "
+          f"(rtol {report['rtol']:g}, rerun {report['rerun_status']} in {report['wall_time_s']:.1f} s)")
+    return EXIT_OK if report["ok"] else EXIT_FAILED
+
+
+def _cmd_list(args) -> int:
+    from . import parameter_sets
+    from .study import MANIFEST, find_studies
+    print("presets:")
+    for name in parameter_sets.available():
+        mod = parameter_sets._SETS[name]
+        doc = (mod.__doc__ or "").strip().splitlines()
+        print(f"  {name:28s} {doc[0] if doc else ''}")
+    root = Path(args.studies)
+    studies = find_studies(root)
+    print(f"studies under {root}/:" + ("" if studies else " none"))
+    for d in studies:
+        status = "not run"
+        m = d / MANIFEST
+        if m.is_file():
+            try:
+                status = json.loads(m.read_text()).get("status", "?")
+            except ValueError:
+                status = "unreadable manifest"
+        desc = ""
+        try:
+            from .config import load_study
+            desc = load_study(d).study.description
+        except ConfigError as err:
+            desc = f"INVALID: {err}"
+        print(f"  {d.name:32s} [{status}] {desc}")
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="gearhbm", description="Nonlinear dynamics of two-mesh gear trains: "
+                                "harmonic balance, continuation, Floquet stability and NI studies.")
+    p.add_argument("--version", action="version", version=f"gearhbm {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    r = sub.add_parser("run", help="run a study folder (study.toml -> results/, figures/, manifest.json)")
+    r.add_argument("directory", help="study folder holding study.toml")
+    r.add_argument("--only", choices=("hbm", "ni", "figures"), help="run only this part")
+    r.add_argument("--force", action="store_true", help="recompute even up-to-date stages")
+    r.add_argument("--quiet", action="store_true", help="no progress or summary output")
+    r.set_defaults(func=_cmd_run)
+
+    i = sub.add_parser("info", help="dimensionless coefficients, natural frequencies, static deflections")
+    i.add_argument("target", help="study folder, study.toml or preset name")
+    i.add_argument("--convention", choices=("paper", "physical"), help="sign convention (presets only)")
+    i.add_argument("--json", action="store_true", help="print the summary as JSON")
+    i.set_defaults(func=_cmd_info)
+
+    c = sub.add_parser("check", help="validate study files without computing anything")
+    c.add_argument("directories", nargs="+", help="study folders or study.toml files")
+    c.set_defaults(func=_cmd_check)
+
+    v = sub.add_parser("verify", help="rerun a study in a temporary folder and compare with its stored results")
+    v.add_argument("directory")
+    v.add_argument("--rtol", type=float, default=1e-6, help="tolerance relative to each column's scale")
+    v.add_argument("--quiet", action="store_true")
+    v.set_defaults(func=_cmd_verify)
+
+    ls = sub.add_parser("list", help="presets and the studies under ./studies")
+    ls.add_argument("--studies", default="studies", help="folder holding study folders (default ./studies)")
+    ls.set_defaults(func=_cmd_list)
+    return p
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``gearhbm`` console script; returns the exit code."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ConfigError as err:
+        _err(str(err).replace("\n", " "))
+        return EXIT_CONFIG
+    except KeyboardInterrupt:
+        _err("interrupted (finished stages are kept; the manifest records the interrupted one)")
+        return EXIT_INTERRUPTED
+    except GearHBMError as err:
+        _err(str(err).replace("\n", " "))
+        return EXIT_FAILED
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,308 @@
+"""Figures in the style of the paper (Al-shyyab & Kahraman 2005, Figs. 2-5).
+
+Stable HBM solutions are thick solid lines, unstable ones thin dashed lines, broken where the
+stability changes (a line never joins a stable point to an unstable one); NI results are open
+markers, squares for the up sweep and triangles for the down sweep; special points (folds, period
+doubling, Neimark-Sacker, branch points) are small filled markers.
+
+Every ``plot_*`` function takes results (a :class:`~gearhbm.results.Branch` or
+:class:`~gearhbm.results.SweepResult`, or the dict of columns of their CSV files) and an optional
+``ax`` and returns the axes. The ``figure_*`` functions build whole figures on
+:class:`matplotlib.figure.Figure` objects, which need no GUI backend (they render with Agg).
+"""
+from __future__ import annotations
+
+import re
+
+import numpy as np
+from matplotlib.figure import Figure
+
+STABLE_STYLE = {"color": "k", "linewidth": 2.0, "linestyle": "-", "solid_capstyle": "butt"}
+UNSTABLE_STYLE = {"color": "k", "linewidth": 0.8, "linestyle": (0, (4, 2))}
+UNKNOWN_STYLE = {"color": "0.3", "linewidth": 1.2, "linestyle": "-"}
+NI_STYLE = {"up": {"marker": "s", "other": "x", "label": "NI, sweep up"},
+            "down": {"marker": "v", "other": "+", "label": "NI, sweep down"}}
+NI_COLOR = {"up": "0.3", "down": "tab:blue"}
+SPECIAL_STYLE = {
+    "fold": {"marker": "o", "color": "tab:red", "label": "fold"},
+    "period_doubling": {"marker": "D", "color": "tab:blue", "label": "period doubling"},
+    "neimark_sacker": {"marker": "*", "color": "tab:green", "label": "Neimark-Sacker"},
+    "branch_point": {"marker": "P", "color": "tab:purple", "label": "branch point"},
+}
+
+
+# --- data access -----------------------------------------------------------------------------------
+def columns(obj, rms_harmonics: int = 3) -> dict:
+    """Dict of columns of a Branch, SweepResult, CSV path or dict (returned as is)."""
+    if obj is None:
+        return {}
+    if isinstance(obj, dict):
+        return obj
+    if hasattr(obj, "special_points"):          # Branch
+        return obj.table(rms_harmonics)
+    if hasattr(obj, "table"):                   # SweepResult
+        return obj.table()
+    from .io import read_csv
+    return read_csv(obj)
+
+
+def special_rows(obj, parameter: str = "Lambda") -> list[dict]:
+    """Special points as rows: a Branch, a list of rows, or special_points.csv columns."""
+    if obj is None:
+        return []
+    if hasattr(obj, "special_points"):
+        return [sp.as_row(obj.parameter, obj.n_mesh) for sp in obj.special_points]
+    if isinstance(obj, list):
+        return obj
+    cols = columns(obj)
+    n = len(cols.get("kind", []))
+    return [{k: v[i] for k, v in cols.items()} for i in range(n)]
+
+
+def axis_label(name: str) -> str:
+    """TeX label of a column name, in the paper's notation."""
+    if name in ("Lambda", "Omega"):
+        return r"$\Lambda$"
+    m = re.fullmatch(r"p(\d)_rms", name)
+    if m:
+        return rf"$p_{m[1]}^{{(\mathrm{{rms}})}}$"
+    m = re.fullmatch(r"p(\d)_rms_true", name)
+    if m:
+        return rf"true rms of $p_{m[1]}$"
+    m = re.fullmatch(r"p(\d)_mean", name)
+    if m:
+        return rf"$u_1^{{({m[1]})}}$"
+    m = re.fullmatch(r"p(\d)_A(\d+)", name)
+    if m:
+        return rf"$A_{{{m[2]}}}^{{({m[1]})}}$"
+    return name
+
+
+def _runs(stable: np.ndarray, branch: np.ndarray):
+    """(start, stop) index ranges of constant stability within one branch id."""
+    n = len(stable)
+    if n == 0:
+        return []
+    cut = np.flatnonzero((stable[1:] != stable[:-1]) | (branch[1:] != branch[:-1])) + 1
+    edges = np.concatenate([[0], cut, [n]])
+    return list(zip(edges[:-1], edges[1:]))
+
+
+# --- primitives ------------------------------------------------------------------------------------
+def _axes(ax):
+    if ax is None:
+        import matplotlib.pyplot as plt
+        ax = plt.gca()
+    return ax
+
+
+def plot_branch(branch, y: str = "p1_rms", x: str | None = None, ax=None, rms_harmonics: int = 3,
+                labels: bool = True, **style):
+    """HBM branch: stable thick solid, unstable thin dashed, unknown stability medium solid.
+
+    Parameters
+    ----------
+    branch : Branch or dict of branch.csv columns
+    y : column to plot (``p1_rms``, ``p2_mean``, ``p1_A2``, ...)
+    x : parameter column; default the first column after ``branch`` (the continuation parameter)
+    labels : add legend labels (once per style)
+    style : overrides for every line (e.g. color)
+    """
+    ax = _axes(ax)
+    cols = columns(branch, rms_harmonics)
+    if not cols or y not in cols:
+        return ax
+    names = list(cols)
+    x = x or (names[1] if names[0] == "branch" else names[0])
+    xv, yv = np.asarray(cols[x], float), np.asarray(cols[y], float)
+    stable = np.asarray(cols.get("stable", np.full(len(xv), -1)), float).astype(int)
+    bid = np.asarray(cols.get("branch", np.zeros(len(xv))), float)
+    seen = set()
+    for i0, i1 in _runs(stable, bid):
+        s = stable[i0]
+        base, name = ((STABLE_STYLE, "HBM, stable") if s == 1 else
+                      (UNSTABLE_STYLE, "HBM, unstable") if s == 0 else (UNKNOWN_STYLE, "HBM"))
+        kw = {**base, **style}
+        if labels and name not in seen:
+            kw["label"] = name
+            seen.add(name)
+        if i1 - i0 == 1:                 # an isolated point still shows
+            kw.update(marker=".", markersize=3)
+        ax.plot(xv[i0:i1], yv[i0:i1], **kw)
+    ax.set_xlabel(axis_label(x))
+    ax.set_ylabel(axis_label(y))
+    return ax
+
+
+def plot_sweep(sweep, y: str = "p1_rms", ax=None, direction: str | None = None, labels: bool = True,
+               markersize: float = 3.5, max_markers: int | None = None):
+    """NI sweep as open markers; points that are not period-1 are drawn as small crosses.
+
+    max_markers : draw every k-th point so that at most this many markers show (None: all);
+        a fine sweep would otherwise hide the HBM lines under its markers.
+    """
+    ax = _axes(ax)
+    cols = columns(sweep)
+    if not cols or y not in cols or len(cols["Lambda"]) == 0:
+        return ax
+    if direction is None:
+        direction = getattr(sweep, "direction", None) or "up"
+    st = NI_STYLE.get(direction, NI_STYLE["up"])
+    lam, yv = np.asarray(cols["Lambda"], float), np.asarray(cols[y], float)
+    period = np.asarray(cols.get("period", np.ones(len(lam))), float).astype(int)
+    if max_markers and len(lam) > max_markers:
+        k = int(np.ceil(len(lam) / max_markers))
+        lam, yv, period = lam[::k], yv[::k], period[::k]
+    p1 = period == 1
+    if p1.any():
+        ax.plot(lam[p1], yv[p1], linestyle="none", marker=st["marker"], markersize=markersize,
+                markerfacecolor="none", markeredgecolor=NI_COLOR.get(direction, "0.3"), markeredgewidth=0.8,
+                label=st["label"] if labels else None)
+    if (~p1).any():
+        ax.plot(lam[~p1], yv[~p1], linestyle="none", marker=st["other"], markersize=markersize * 0.9,
+                color="tab:orange", markeredgewidth=0.7,
+                label=f"{st['label']}, not period-1" if labels else None)
+    ax.set_xlabel(axis_label("Lambda"))
+    ax.set_ylabel(axis_label(y))
+    return ax
+
+
+def _special_value(sp: dict, y: str, parameter: str, branch_cols: dict):
+    """y at a special point: from its row when stored, else from the neighbouring branch rows."""
+    if y in sp and sp[y] == sp[y]:
+        return float(sp[y])
+    if not branch_cols or y not in branch_cols or "index" not in sp:
+        return None
+    i = int(sp["index"])
+    xv, yv = np.asarray(branch_cols[parameter], float), np.asarray(branch_cols[y], float)
+    if not 0 <= i < len(xv):
+        return None
+    j = min(i + 1, len(xv) - 1)
+    x0, x1, p = xv[i], xv[j], float(sp[parameter])
+    if j > i and min(x0, x1) <= p <= max(x0, x1) and x1 != x0:
+        return float(yv[i] + (p - x0) / (x1 - x0) * (yv[j] - yv[i]))
+    # At a fold the parameter is an extremum: take the nearer neighbour.
+    return float(yv[i] if abs(p - x0) <= abs(p - x1) else yv[j])
+
+
+def plot_special_points(points, y: str = "p1_rms", ax=None, parameter: str = "Lambda", branch=None,
+                        labels: bool = True, markersize: float = 4.5):
+    """Small filled markers at folds, period doublings, Neimark-Sacker and branch points."""
+    ax = _axes(ax)
+    rows = special_rows(points, parameter)
+    bcols = columns(branch) if branch is not None else {}
+    by_kind: dict = {}
+    for sp in rows:
+        v = _special_value(sp, y, parameter, bcols)
+        if v is not None and parameter in sp:
+            by_kind.setdefault(str(sp["kind"]), []).append((float(sp[parameter]), v))
+    for kind, pts in by_kind.items():
+        st = SPECIAL_STYLE.get(kind, {"marker": "^", "color": "0.2", "label": kind})
+        xs, ys = zip(*pts)
+        ax.plot(xs, ys, linestyle="none", marker=st["marker"], color=st["color"], markersize=markersize,
+                markeredgewidth=0.5, markeredgecolor="k", label=st["label"] if labels else None, zorder=5)
+    return ax
+
+
+def plot_response(ax, y: str, branch=None, special=None, sweeps=(), parameter: str = "Lambda",
+                  rms_harmonics: int = 3, labels: bool = True, max_markers: int | None = None):
+    """One panel: HBM branch, NI sweeps and special points for column `y`."""
+    bcols = columns(branch, rms_harmonics) if branch is not None else {}
+    if bcols:
+        plot_branch(bcols, y, x=parameter, ax=ax, labels=labels)
+    for sw in sweeps:
+        if sw is None:
+            continue
+        direction = sw[0] if isinstance(sw, tuple) else None
+        data = sw[1] if isinstance(sw, tuple) else sw
+        plot_sweep(data, y, ax=ax, direction=direction, labels=labels, max_markers=max_markers)
+    if special is not None:
+        plot_special_points(special, y, ax=ax, parameter=parameter, branch=bcols, labels=labels)
+    ax.set_xlabel(axis_label(parameter))
+    ax.set_ylabel(axis_label(y))
+    return ax
+
+
+# --- whole figures ---------------------------------------------------------------------------------
+def _figure(n_panels: int, width: float = 6.0, height: float = 2.6) -> tuple:
+    fig = Figure(figsize=(width, height * n_panels), layout="constrained")
+    axes = fig.subplots(n_panels, 1, squeeze=False)[:, 0]
+    return fig, list(axes)
+
+
+def _finish(fig, axes, xlim=None, ylim0: bool = True):
+    for k, ax in enumerate(axes):
+        if len(axes) > 1:
+            ax.set_title(f"({chr(ord('a') + k)})", loc="left", fontsize=10)
+        if xlim is not None:
+            ax.set_xlim(*xlim)
+        if ylim0:
+            ax.set_ylim(bottom=0)
+        ax.tick_params(direction="in", top=True, right=True)
+    handles, labels = axes[0].get_legend_handles_labels()
+    if handles:
+        # Below the panels: inside, it would cover the branches.
+        fig.legend(handles, labels, loc="outside lower center", ncol=min(4, len(handles)), fontsize=7,
+                   frameon=False)
+
+
+def figure_panels(ys, branch=None, special=None, sweeps=(), parameter: str = "Lambda",
+                  rms_harmonics: int = 3, xlim=None, ylim0: bool = True, title: str = "",
+                  max_markers: int | None = 80) -> Figure:
+    """A figure with one panel (a), (b), ... per column in `ys`."""
+    fig, axes = _figure(len(ys))
+    for k, (ax, y) in enumerate(zip(axes, ys)):
+        plot_response(ax, y, branch=branch, special=special, sweeps=sweeps, parameter=parameter,
+                      rms_harmonics=rms_harmonics, labels=(k == 0), max_markers=max_markers)
+    _finish(fig, axes, xlim, ylim0)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    return fig
+
+
+def figure_rms(branch=None, special=None, sweeps=(), n_mesh: int = 2, **kw) -> Figure:
+    """Fig. 2: p_1^(rms) (a) and p_2^(rms) (b) against the parameter."""
+    return figure_panels([f"p{i + 1}_rms" for i in range(n_mesh)], branch, special, sweeps, **kw)
+
+
+def figure_mean(branch=None, special=None, sweeps=(), n_mesh: int = 2, **kw) -> Figure:
+    """Fig. 3: mean components u_1^(1) (a) and u_1^(2) (b)."""
+    kw.setdefault("ylim0", False)
+    return figure_panels([f"p{i + 1}_mean" for i in range(n_mesh)], branch, special, sweeps, **kw)
+
+
+def figure_harmonics(branch=None, special=None, sweeps=(), mesh: int = 1, harmonics: int = 3,
+                     **kw) -> Figure:
+    """Figs. 4 and 5: amplitudes A_1..A_R of p_mesh, one panel each."""
+    return figure_panels([f"p{mesh}_A{r + 1}" for r in range(harmonics)], branch, special, sweeps, **kw)
+
+
+def study_figures(kinds, branch=None, special=None, sweeps=(), n_mesh: int = 2, parameter: str = "Lambda",
+                  rms_harmonics: int = 3, harmonics: int = 3, xlim=None, title: str = "",
+                  max_markers: int | None = 80) -> dict:
+    """The figures of a study, {figure id: Figure}; ids as in the [figures] section."""
+    kw = dict(parameter=parameter, rms_harmonics=rms_harmonics, xlim=xlim, title=title,
+              max_markers=max_markers)
+    out = {}
+    if "rms" in kinds:
+        out["rms"] = figure_rms(branch, special, sweeps, n_mesh, **kw)
+    if "mean" in kinds:
+        out["mean"] = figure_mean(branch, special, sweeps, n_mesh, **kw)
+    if "harmonics" in kinds:
+        for m in range(1, n_mesh + 1):
+            out[f"harmonics_p{m}"] = figure_harmonics(branch, special, sweeps, mesh=m,
+                                                      harmonics=min(3, harmonics), **kw)
+    return out
+
+
+def figure_bytes(fig: Figure, format: str = "png", dpi: int = 150) -> bytes:
+    """Render a Figure with Agg to bytes (no metadata that changes from run to run)."""
+    import io
+    buf = io.BytesIO()
+    meta = {"Software": None} if format in ("png", "pdf", "svg") else None
+    if format == "pdf":
+        meta = {"Creator": None, "Producer": None, "CreationDate": None}
+    elif format == "svg":
+        meta = {"Date": None, "Creator": None}
+    fig.savefig(buf, format=format, dpi=dpi, metadata=meta)
+    return buf.getvalue()

@@ -1,0 +1,544 @@
+"""Study folders: run ``study.toml`` into results, figures and a manifest; verify a stored study.
+
+A study folder holds ``study.toml`` (the input) and, after :func:`run_study`::
+
+    results/branch.csv           a row per continuation point (Branch.table)
+    results/special_points.csv   folds, period doublings, ... (SpecialPoint.as_row)
+    results/branch.npz, .json    the whole Branch (coefficients, multipliers; Branch.save)
+    results/sweep_up.csv         NI sweep up (SweepResult.table), likewise sweep_down.csv
+    figures/*.png                the [figures] section
+    manifest.json                versions, git commit, config hashes, per-stage status, wall
+                                 time and the sha256 of every output
+
+The work is split into stages: ``hbm``, ``ni_up``, ``ni_down`` and ``figures``. Each stage has a
+hash of the normalized config sections it depends on (and of the resolved model numbers). A rerun
+skips a stage whose recorded hash matches and whose output files are present and unchanged, so an
+interrupted study resumes where it stopped. Every file is written atomically (temporary file, then
+rename), and the manifest is rewritten after every stage, so an exception or Ctrl-C in one stage
+keeps the files of the stages before it and the manifest says what failed.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .config import STUDY_FILE, StudyConfig, build_model, load_study, model_summary
+from .errors import ConfigError, GearHBMError
+from .io import atomic_write_bytes, read_csv, sha256_file, sha256_text, write_csv, write_json, write_rows_csv
+from .progress import Progress, log
+
+RESULTS, FIGURES, MANIFEST = "results", "figures", "manifest.json"
+STAGES = ("hbm", "ni_up", "ni_down", "figures")
+ONLY = ("hbm", "ni", "figures")
+OK = ("completed", "skipped")
+MANIFEST_VERSION = 1
+
+
+class StudyError(GearHBMError, RuntimeError):
+    """A stage of a study failed; ``manifest`` holds the record."""
+
+    def __init__(self, message: str, manifest: dict | None = None):
+        super().__init__(message)
+        self.manifest = manifest
+
+
+# --- environment ---------------------------------------------------------------------------------
+def _git(*args, cwd) -> str | None:
+    try:
+        out = subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() if out.returncode == 0 else None
+
+
+def environment() -> dict:
+    """Versions and platform for the manifest (git commit of the gearhbm source tree if any)."""
+    import casadi
+    import matplotlib
+    src = Path(__file__).resolve().parent
+    commit = _git("rev-parse", "HEAD", cwd=src)
+    dirty = None
+    if commit is not None:
+        status = _git("status", "--porcelain", "--untracked-files=no", cwd=src)
+        dirty = bool(status) if status is not None else None
+    return {
+        "gearhbm": __version__,
+        "git_commit": commit,
+        "git_dirty": dirty,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "casadi": casadi.__version__,
+        "matplotlib": matplotlib.__version__,
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "cpu_count": os.cpu_count(),
+    }
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+# --- stage bookkeeping ------------------------------------------------------------------------------
+def stage_hash(cfg: StudyConfig, stage: str, inputs: dict | None = None) -> str:
+    """Hash of everything a stage's outputs depend on."""
+    if stage == "hbm":
+        return cfg.section_hash("model", "hbm", "continuation", "stability")
+    if stage in ("ni_up", "ni_down"):
+        return sha256_text(json.dumps({"direction": stage[3:], "sections": cfg.section_hash("model", "ni")}))
+    payload = {"figures": cfg.figures.to_dict(), "parameter": cfg.continuation.parameter,
+               "xlim": [cfg.continuation.start, cfg.continuation.stop],
+               "rms_harmonics": cfg.hbm.rms_harmonics, "harmonics": cfg.hbm.harmonics,
+               "inputs": dict(sorted((inputs or {}).items()))}
+    return sha256_text(json.dumps(payload, sort_keys=True))
+
+
+def _fresh(directory: Path, entry: dict | None, h: str) -> bool:
+    """A stage is up to date when it finished with this hash and its files are unchanged."""
+    if not entry or entry.get("status") not in OK or entry.get("config_hash") != h:
+        return False
+    outputs = entry.get("outputs") or {}
+    for rel, digest in outputs.items():
+        p = directory / rel
+        if not p.is_file() or sha256_file(p) != digest:
+            return False
+    return True
+
+
+def _read_manifest(directory: Path) -> dict:
+    p = directory / MANIFEST
+    if not p.is_file():
+        return {}
+    try:
+        m = json.loads(p.read_text())
+    except (OSError, ValueError):
+        return {}            # an unreadable manifest only means nothing can be skipped
+    return m if isinstance(m, dict) else {}
+
+
+def _retire(directory: Path, entry: dict | None, keep=()) -> None:
+    """Delete files a stage wrote before that it does not write now (only if unchanged since)."""
+    for rel, digest in ((entry or {}).get("outputs") or {}).items():
+        if rel in keep:
+            continue
+        p = directory / rel
+        if p.is_file() and sha256_file(p) == digest:
+            p.unlink()
+
+
+def _digests(directory: Path, rels) -> dict:
+    return {rel: sha256_file(directory / rel) for rel in rels}
+
+
+# --- the stages ------------------------------------------------------------------------------------
+def _special_header(parameter: str, n_mesh: int) -> list[str]:
+    return ["kind", parameter] + [f"p{i + 1}_rms" for i in range(n_mesh)] + \
+        ["multiplier_re", "multiplier_im", "index", "located"]
+
+
+def _run_hbm(cfg: StudyConfig, directory: Path, show: bool):
+    from .continuation import ContinuationInterrupted, continuation
+    from .hbm import HarmonicBalance
+    c = cfg.continuation
+    model = build_model(cfg)
+    hb = HarmonicBalance(model, harmonics=cfg.hbm.harmonics, time_points=cfg.hbm.time_points,
+                         period_multiple=cfg.hbm.period_multiple)
+    bar = Progress("hbm", c.parameter, c.start, c.stop, enabled=None if show else False)
+    kwargs = dict(parameter=c.parameter, start=c.start, stop=c.stop, options=c.make_options(),
+                  stability=cfg.stability.make_options(), progress=bar.continuation_callback)
+    if c.Lambda is not None:
+        kwargs["Lambda"] = c.Lambda
+    interrupted = False
+    try:
+        branch = continuation(hb, **kwargs)
+    except ContinuationInterrupted as stop:
+        # Ctrl-C: keep the points computed so far (the stage is marked interrupted).
+        branch, interrupted = stop.branch, True
+    finally:
+        bar.close()
+    res = directory / RESULTS
+    branch.save(res / "branch")
+    write_csv(res / "branch.csv", branch.table(cfg.hbm.rms_harmonics))
+    rows = [sp.as_row(branch.parameter, branch.n_mesh) for sp in branch.special_points]
+    write_rows_csv(res / "special_points.csv", rows, header=_special_header(branch.parameter, branch.n_mesh))
+    kinds: dict = {}
+    for sp in branch.special_points:
+        kinds[sp.kind] = kinds.get(sp.kind, 0) + 1
+    info = {"points": len(branch), "result_status": branch.status, "message": branch.message,
+            "special_points": kinds}
+    if branch.stable is not None and len(branch):
+        info["unstable_points"] = int(np.sum(np.asarray(branch.stable) == 0))
+    if branch.liouville_error is not None and len(branch):
+        info["max_liouville_error"] = float(np.nanmax(branch.liouville_error))
+    outputs = [f"{RESULTS}/branch.csv", f"{RESULTS}/special_points.csv", f"{RESULTS}/branch.npz",
+               f"{RESULTS}/branch.json"]
+    return info, outputs, interrupted
+
+
+def _run_ni(cfg: StudyConfig, directory: Path, direction: str, show: bool):
+    from .integrate import sweep
+    ni = cfg.ni
+    model = build_model(cfg, smoothing=ni.smoothing)
+    grid = ni.grid()
+    lam = grid if direction == "up" else grid[::-1]
+    bar = Progress(f"ni {direction}", "Lambda", total=len(lam), enabled=None if show else False)
+    try:
+        res = sweep(model, lam, direction=direction, options=ni.make_options(), progress=bar.sweep_callback)
+    finally:
+        bar.close()
+    rel = f"{RESULTS}/sweep_{direction}.csv"
+    write_csv(directory / rel, res.table())
+    period = np.asarray(res.period, dtype=int)
+    periods = {str(k): int(np.sum(period == k)) for k in sorted(set(period.tolist()))}
+    meta = res.meta or {}
+    info = {"points": int(len(res.Lambda)), "requested": int(len(lam)),
+            "result_status": meta.get("status", "completed"), "message": meta.get("message", ""),
+            "periods": periods}
+    return info, [rel], meta.get("status") == "interrupted"
+
+
+def _figure_inputs(directory: Path, stages: dict) -> dict:
+    """Result files the figures are drawn from: those of stages that finished."""
+    inputs = {}
+    for name in ("hbm", "ni_up", "ni_down"):
+        entry = stages.get(name) or {}
+        if entry.get("status") in OK:
+            for rel, digest in (entry.get("outputs") or {}).items():
+                if rel.endswith(".csv"):
+                    inputs[rel] = digest
+    return inputs
+
+
+def _run_figures(cfg: StudyConfig, directory: Path, inputs: dict, n_mesh: int):
+    from . import plotting
+    f = cfg.figures
+    if not inputs:
+        return {"figures": 0, "message": "no finished results to plot"}, [], False
+    branch = special = None
+    if f"{RESULTS}/branch.csv" in inputs:
+        branch = read_csv(directory / RESULTS / "branch.csv")
+        special = read_csv(directory / RESULTS / "special_points.csv")
+    sweeps = [(d, read_csv(directory / RESULTS / f"sweep_{d}.csv")) for d in ("up", "down")
+              if f"{RESULTS}/sweep_{d}.csv" in inputs]
+    c = cfg.continuation
+    xlim = (c.start, c.stop)
+    if c.parameter not in ("Lambda", "Omega") and branch is None:
+        xlim = None
+    title = cfg.study.name
+    figs = plotting.study_figures(f.kinds, branch=branch, special=special, sweeps=sweeps, n_mesh=n_mesh,
+                                  parameter=c.parameter if branch is not None else "Lambda",
+                                  rms_harmonics=cfg.hbm.rms_harmonics, harmonics=cfg.hbm.harmonics,
+                                  xlim=xlim, title=title, max_markers=f.ni_markers or None)
+    outputs = []
+    for fid, fig in figs.items():
+        rel = f"{FIGURES}/{f.file_name(fid)}"
+        atomic_write_bytes(directory / rel, plotting.figure_bytes(fig, f.format, f.dpi))
+        outputs.append(rel)
+    return {"figures": len(outputs)}, outputs, False
+
+
+# --- the runner --------------------------------------------------------------------------------------
+def _plan(cfg: StudyConfig, only: str | None) -> list[str]:
+    ni = [f"ni_{d}" for d in cfg.ni.directions] if cfg.ni is not None else []
+    if only is None:
+        stages = ["hbm", *ni]
+    elif only == "hbm":
+        stages = ["hbm"]
+    elif only == "ni":
+        stages = ni
+    else:
+        stages = []
+    if cfg.figures.enabled:
+        stages.append("figures")
+    return stages
+
+
+def _configured(cfg: StudyConfig) -> set:
+    out = {"hbm"}
+    if cfg.ni is not None:
+        out |= {f"ni_{d}" for d in cfg.ni.directions}
+    if cfg.figures.enabled:
+        out.add("figures")
+    return out
+
+
+def _check_options(cfg: StudyConfig) -> None:
+    """Build every options object now, so a bad value stops the run before anything is written."""
+    cfg.continuation.make_options()
+    cfg.stability.make_options()
+    if cfg.ni is not None:
+        cfg.ni.make_options()
+
+
+def run_study(directory, only: str | None = None, force: bool = False, progress: bool = True,
+              throw: bool = False, figures: bool = True) -> dict:
+    """Run the study in `directory` (which holds study.toml) and return its manifest.
+
+    Parameters
+    ----------
+    directory : path
+        The study folder.
+    only : {"hbm", "ni", "figures"}, optional
+        Run only that part (figures are redrawn after "hbm" or "ni" too); the results of the
+        other parts stay as they are.
+    force : bool
+        Recompute stages even when they are up to date.
+    progress : bool
+        Progress line (on a terminal) and one status line per stage on stderr.
+    throw : bool
+        Raise StudyError at the end if a stage failed (default: the manifest says so).
+    figures : bool
+        Draw the figures (when [figures] enables them); False skips the stage this time.
+
+    Returns
+    -------
+    dict
+        The manifest, as written to ``manifest.json``.
+
+    Raises
+    ------
+    ConfigError
+        The study file is invalid; nothing is written.
+    KeyboardInterrupt
+        After recording the interrupted stage in the manifest.
+    """
+    directory = Path(directory)
+    cfg = load_study(directory)
+    if only is not None and only not in ONLY:
+        raise ConfigError("only", only, f"one of {', '.join(ONLY)} (or none: run everything)")
+    if only == "ni" and cfg.ni is None:
+        raise ConfigError("ni", None, "an [ni] section in study.toml (--only ni needs NI sweeps)")
+    _check_options(cfg)
+    params = cfg.params()
+    directory = cfg.path.parent
+
+    old = _read_manifest(directory)
+    old_stages = old.get("stages") if isinstance(old.get("stages"), dict) else {}
+    configured = _configured(cfg)
+    # Stages no longer in the study file: their files would be stale, so they go.
+    for name, entry in list(old_stages.items()):
+        if name not in configured:
+            _retire(directory, entry)
+    stages = {k: v for k, v in old_stages.items() if k in configured}
+    plan = _plan(cfg, only)
+    if not figures:
+        plan = [s for s in plan if s != "figures"]
+    t_run = time.perf_counter()
+    manifest = {
+        "manifest_version": MANIFEST_VERSION,
+        "study": cfg.study.to_dict(),
+        "status": "running",
+        "started": _now(),
+        "finished": None,
+        "wall_time_s": None,
+        "command": {"only": only, "force": force},
+        "environment": environment(),
+        "config": {
+            "study_toml_sha256": sha256_file(cfg.path),
+            "normalized_sha256": cfg.config_hash(),
+            "normalized": cfg.to_dict(),
+        },
+        "model": model_summary(params),
+        "stages": stages,
+        "outputs": {},
+    }
+
+    def save():
+        manifest["outputs"] = {}
+        for name in STAGES:
+            manifest["outputs"].update((stages.get(name) or {}).get("outputs") or {})
+        write_json(directory / MANIFEST, manifest)
+
+    failed = []
+    try:
+        for name in plan:
+            inputs = _figure_inputs(directory, stages) if name == "figures" else None
+            h = stage_hash(cfg, name, inputs)
+            prev = old_stages.get(name)
+            if not force and _fresh(directory, prev, h):
+                stages[name] = {**prev, "status": "skipped", "wall_time_s": 0.0,
+                                "computed_wall_time_s": prev.get("computed_wall_time_s", prev.get("wall_time_s"))}
+                log(f"{name}: up to date, skipped", progress)
+                save()
+                continue
+            log(f"{name}: running", progress)
+            entry = {"status": "running", "config_hash": h, "started": _now(), "outputs": {}}
+            stages[name] = entry
+            t0 = time.perf_counter()
+            try:
+                if name == "hbm":
+                    info, outs, interrupted = _run_hbm(cfg, directory, progress)
+                elif name == "figures":
+                    info, outs, interrupted = _run_figures(cfg, directory, inputs, params.n_mesh)
+                else:
+                    info, outs, interrupted = _run_ni(cfg, directory, name[3:], progress)
+            except KeyboardInterrupt:
+                entry.update(status="interrupted", error="KeyboardInterrupt")
+                raise
+            except Exception as err:           # recorded, and the other stages still run
+                entry.update(status="failed", error=f"{type(err).__name__}: {err}",
+                             traceback=traceback.format_exc(limit=8))
+                failed.append(name)
+                log(f"{name}: FAILED: {type(err).__name__}: {err}", progress)
+                continue
+            finally:
+                entry["wall_time_s"] = round(time.perf_counter() - t0, 3)
+                entry["computed_wall_time_s"] = entry["wall_time_s"]
+                save()
+            entry.update(info=info, outputs=_digests(directory, outs))
+            _retire(directory, prev, keep=outs)
+            if interrupted:
+                # The solver caught Ctrl-C and returned what it had: keep it, never skip it.
+                entry["status"] = "interrupted"
+                save()
+                raise KeyboardInterrupt
+            entry["status"] = "completed"
+            save()
+            log(f"{name}: done in {entry['wall_time_s']:.1f} s: {_describe(info)}", progress)
+    except KeyboardInterrupt:
+        manifest["status"] = "interrupted"
+        manifest["finished"] = _now()
+        manifest["wall_time_s"] = round(time.perf_counter() - t_run, 3)
+        save()
+        raise
+    manifest["status"] = "failed" if failed else "completed"
+    manifest["finished"] = _now()
+    manifest["wall_time_s"] = round(time.perf_counter() - t_run, 3)
+    save()
+    if failed and throw:
+        raise StudyError(f"stage(s) {', '.join(failed)} failed (see {directory / MANIFEST})", manifest)
+    return manifest
+
+
+def _describe(info: dict) -> str:
+    parts = []
+    if "points" in info:
+        parts.append(f"{info['points']} points")
+    if info.get("special_points"):
+        parts.append(", ".join(f"{n} {k}" for k, n in info["special_points"].items()))
+    if "periods" in info:
+        parts.append("periods " + ", ".join(f"{k}: {n}" for k, n in info["periods"].items()))
+    if "figures" in info:
+        parts.append(f"{info['figures']} figures")
+    if info.get("result_status") not in (None, "completed"):
+        parts.append(f"status {info['result_status']}: {info.get('message', '')}")
+    return "; ".join(parts)
+
+
+# --- verification -------------------------------------------------------------------------------------
+def compare_tables(stored: dict, new: dict, rtol: float = 1e-6) -> dict:
+    """Compare two CSV tables column by column.
+
+    Numbers agree when |new - stored| <= rtol * max(|stored| over the column, 1e-12 ... ) i.e. a
+    relative tolerance on the column's scale (values near zero, such as imaginary parts of
+    real multipliers, are judged against the column, not against themselves); NaN equals NaN.
+    """
+    out = {"ok": True, "rows": None, "max_rel_diff": 0.0, "worst_column": None, "message": ""}
+    if list(stored) != list(new):
+        missing = [c for c in stored if c not in new]
+        extra = [c for c in new if c not in stored]
+        out.update(ok=False, message=f"columns differ (missing {missing}, extra {extra})")
+        return out
+    n_old = len(next(iter(stored.values()))) if stored else 0
+    n_new = len(next(iter(new.values()))) if new else 0
+    out["rows"] = n_old
+    if n_old != n_new:
+        out.update(ok=False, message=f"{n_new} rows instead of {n_old}")
+        return out
+    for col in stored:
+        a, b = stored[col], new[col]
+        if a.dtype == object or b.dtype == object:
+            if not np.array_equal(a.astype(str), b.astype(str)):
+                bad = int(np.argmax(a.astype(str) != b.astype(str)))
+                out.update(ok=False, worst_column=col, message=f"column {col} differs at row {bad}")
+                return out
+            continue
+        scale = max(float(np.nanmax(np.abs(a))) if np.any(np.isfinite(a)) else 0.0, 1e-300)
+        nan_mismatch = np.isnan(a) != np.isnan(b)
+        diff = np.where(np.isnan(a) | np.isnan(b), 0.0, np.abs(a - b)) / scale
+        if nan_mismatch.any():
+            out.update(ok=False, worst_column=col, message=f"column {col}: NaN at different rows")
+            return out
+        d = float(np.max(diff)) if diff.size else 0.0
+        if d > out["max_rel_diff"]:
+            out.update(max_rel_diff=d, worst_column=col)
+    if out["max_rel_diff"] > rtol:
+        out.update(ok=False, message=f"column {out['worst_column']} differs by {out['max_rel_diff']:.3g} "
+                                     f"of its scale (rtol {rtol:g})")
+    return out
+
+
+def verify_study(directory, rtol: float = 1e-6, progress: bool = False) -> dict:
+    """Rerun a stored study in a temporary folder and compare every stored CSV with the new one.
+
+    Only the parts with stored results are rerun (figures are not compared: they depend on the
+    fonts and the renderer). Returns a report ``{"ok", "rtol", "files": {name: {...}}, ...}``.
+    """
+    directory = Path(directory)
+    cfg = load_study(directory)
+    directory = cfg.path.parent
+    stored = sorted(p.name for p in (directory / RESULTS).glob("*.csv")) if (directory / RESULTS).is_dir() else []
+    if not stored:
+        raise StudyError(f"{directory} has no stored results/*.csv to verify (run it first)")
+    has_hbm = "branch.csv" in stored
+    has_ni = any(n.startswith("sweep_") for n in stored)
+    only = None if (has_hbm and has_ni) else ("hbm" if has_hbm else "ni")
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="gearhbm-verify-") as tmp:
+        tmp = Path(tmp)
+        shutil.copy2(cfg.path, tmp / STUDY_FILE)
+        # Figures are not compared, so they are not drawn.
+        manifest = run_study(tmp, only=only, force=True, progress=progress, figures=False)
+        files = {}
+        for name in stored:
+            new_path = tmp / RESULTS / name
+            if not new_path.is_file():
+                files[name] = {"ok": False, "message": "not produced by the rerun"}
+                continue
+            files[name] = compare_tables(read_csv(directory / RESULTS / name), read_csv(new_path), rtol)
+    ok = all(f["ok"] for f in files.values()) and manifest["status"] == "completed"
+    return {"ok": ok, "rtol": rtol, "directory": str(directory), "files": files,
+            "rerun_status": manifest["status"], "wall_time_s": round(time.perf_counter() - t0, 3),
+            "stages": {k: v.get("status") for k, v in manifest["stages"].items()}}
+
+
+def find_studies(root="studies") -> list[Path]:
+    """Study folders (holding study.toml) directly under `root`."""
+    root = Path(root)
+    if not root.is_dir():
+        return []
+    return sorted(p.parent for p in root.glob(f"*/{STUDY_FILE}"))
+
+
+def stage_summary(manifest: dict) -> list[str]:
+    """One line per stage for the CLI."""
+    lines = []
+    for name in STAGES:
+        e = (manifest.get("stages") or {}).get(name)
+        if not e:
+            continue
+        line = f"  {name:8s} {e.get('status', '?'):11s} {e.get('wall_time_s', 0.0):8.1f} s"
+        info = e.get("info") or {}
+        desc = _describe(info)
+        if e.get("error"):
+            desc = e["error"]
+        lines.append(line + ("  " + desc if desc else ""))
+    return lines
+
+
+def check_study(directory) -> StudyConfig:
+    """Validate a study (everything run_study checks before computing)."""
+    cfg = load_study(directory)
+    _check_options(cfg)
+    return cfg
