@@ -24,7 +24,9 @@ import json
 import os
 import platform
 import shutil
+import signal
 import subprocess
+import threading
 import tempfile
 import time
 import traceback
@@ -88,6 +90,52 @@ def environment() -> dict:
 
 def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+# --- Ctrl-C ------------------------------------------------------------------------------------------
+class _Interrupts:
+    """Remembers a Ctrl-C even when a C++ solver swallows the KeyboardInterrupt.
+
+    CasADi runs Python callbacks inside CVODES; a KeyboardInterrupt raised there comes back as an
+    integrator failure ("psetup failed: KeyboardInterrupt"), and the sweep would go on. The flag
+    set by our SIGINT handler survives that, and the progress callbacks and the stage loop check it.
+    """
+
+    def __init__(self):
+        self.flag = False
+        self._old = None
+
+    def __enter__(self):
+        self.flag = False
+        if threading.current_thread() is threading.main_thread() and \
+                signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            self._old = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def _handler(self, signum, frame):
+        self.flag = True
+        raise KeyboardInterrupt
+
+    def check(self):
+        if self.flag:
+            raise KeyboardInterrupt
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+            self._old = None
+        return False
+
+
+_INTERRUPTS = _Interrupts()
+
+
+def _guarded(callback):
+    """A progress callback that first re-raises a Ctrl-C the solver may have swallowed."""
+    def cb(*args):
+        _INTERRUPTS.check()
+        callback(*args)
+    return cb
 
 
 # --- stage bookkeeping ------------------------------------------------------------------------------
@@ -156,15 +204,15 @@ def _run_hbm(cfg: StudyConfig, directory: Path, show: bool):
                          period_multiple=cfg.hbm.period_multiple)
     bar = Progress("hbm", c.parameter, c.start, c.stop, enabled=None if show else False)
     kwargs = dict(parameter=c.parameter, start=c.start, stop=c.stop, options=c.make_options(),
-                  stability=cfg.stability.make_options(), progress=bar.continuation_callback)
+                  stability=cfg.stability.make_options(), progress=_guarded(bar.continuation_callback))
     if c.Lambda is not None:
         kwargs["Lambda"] = c.Lambda
-    interrupted = False
+    outcome = "completed"
     try:
         branch = continuation(hb, **kwargs)
     except ContinuationInterrupted as stop:
         # Ctrl-C: keep the points computed so far (the stage is marked interrupted).
-        branch, interrupted = stop.branch, True
+        branch, outcome = stop.branch, "interrupted"
     finally:
         bar.close()
     res = directory / RESULTS
@@ -183,7 +231,9 @@ def _run_hbm(cfg: StudyConfig, directory: Path, show: bool):
         info["max_liouville_error"] = float(np.nanmax(branch.liouville_error))
     outputs = [f"{RESULTS}/branch.csv", f"{RESULTS}/special_points.csv", f"{RESULTS}/branch.npz",
                f"{RESULTS}/branch.json"]
-    return info, outputs, interrupted
+    # A branch that ends early (step_too_small, max_steps, left_range) is a result of its config:
+    # a rerun gives the same, so the stage is complete; info says how the branch ended.
+    return info, outputs, outcome
 
 
 def _run_ni(cfg: StudyConfig, directory: Path, direction: str, show: bool):
@@ -194,7 +244,8 @@ def _run_ni(cfg: StudyConfig, directory: Path, direction: str, show: bool):
     lam = grid if direction == "up" else grid[::-1]
     bar = Progress(f"ni {direction}", "Lambda", total=len(lam), enabled=None if show else False)
     try:
-        res = sweep(model, lam, direction=direction, options=ni.make_options(), progress=bar.sweep_callback)
+        res = sweep(model, lam, direction=direction, options=ni.make_options(),
+                    progress=_guarded(bar.sweep_callback))
     finally:
         bar.close()
     rel = f"{RESULTS}/sweep_{direction}.csv"
@@ -205,7 +256,11 @@ def _run_ni(cfg: StudyConfig, directory: Path, direction: str, show: bool):
     info = {"points": int(len(res.Lambda)), "requested": int(len(lam)),
             "result_status": meta.get("status", "completed"), "message": meta.get("message", ""),
             "periods": periods}
-    return info, [rel], meta.get("status") == "interrupted"
+    # A sweep that stopped at a failing point is not final: a Ctrl-C that arrives inside CVODES
+    # surfaces as an integrator failure, so the stage must run again next time.
+    status = meta.get("status", "completed")
+    outcome = status if status in ("interrupted", "failed") else "completed"
+    return info, [rel], outcome
 
 
 def _figure_inputs(directory: Path, stages: dict) -> dict:
@@ -224,7 +279,7 @@ def _run_figures(cfg: StudyConfig, directory: Path, inputs: dict, n_mesh: int):
     from . import plotting
     f = cfg.figures
     if not inputs:
-        return {"figures": 0, "message": "no finished results to plot"}, [], False
+        return {"figures": 0, "message": "no finished results to plot"}, [], "completed"
     branch = special = None
     if f"{RESULTS}/branch.csv" in inputs:
         branch = read_csv(directory / RESULTS / "branch.csv")
@@ -245,7 +300,7 @@ def _run_figures(cfg: StudyConfig, directory: Path, inputs: dict, n_mesh: int):
         rel = f"{FIGURES}/{f.file_name(fid)}"
         atomic_write_bytes(directory / rel, plotting.figure_bytes(fig, f.format, f.dpi))
         outputs.append(rel)
-    return {"figures": len(outputs)}, outputs, False
+    return {"figures": len(outputs)}, outputs, "completed"
 
 
 # --- the runner --------------------------------------------------------------------------------------
@@ -362,50 +417,8 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
 
     failed = []
     try:
-        for name in plan:
-            inputs = _figure_inputs(directory, stages) if name == "figures" else None
-            h = stage_hash(cfg, name, inputs)
-            prev = old_stages.get(name)
-            if not force and _fresh(directory, prev, h):
-                stages[name] = {**prev, "status": "skipped", "wall_time_s": 0.0,
-                                "computed_wall_time_s": prev.get("computed_wall_time_s", prev.get("wall_time_s"))}
-                log(f"{name}: up to date, skipped", progress)
-                save()
-                continue
-            log(f"{name}: running", progress)
-            entry = {"status": "running", "config_hash": h, "started": _now(), "outputs": {}}
-            stages[name] = entry
-            t0 = time.perf_counter()
-            try:
-                if name == "hbm":
-                    info, outs, interrupted = _run_hbm(cfg, directory, progress)
-                elif name == "figures":
-                    info, outs, interrupted = _run_figures(cfg, directory, inputs, params.n_mesh)
-                else:
-                    info, outs, interrupted = _run_ni(cfg, directory, name[3:], progress)
-            except KeyboardInterrupt:
-                entry.update(status="interrupted", error="KeyboardInterrupt")
-                raise
-            except Exception as err:           # recorded, and the other stages still run
-                entry.update(status="failed", error=f"{type(err).__name__}: {err}",
-                             traceback=traceback.format_exc(limit=8))
-                failed.append(name)
-                log(f"{name}: FAILED: {type(err).__name__}: {err}", progress)
-                continue
-            finally:
-                entry["wall_time_s"] = round(time.perf_counter() - t0, 3)
-                entry["computed_wall_time_s"] = entry["wall_time_s"]
-                save()
-            entry.update(info=info, outputs=_digests(directory, outs))
-            _retire(directory, prev, keep=outs)
-            if interrupted:
-                # The solver caught Ctrl-C and returned what it had: keep it, never skip it.
-                entry["status"] = "interrupted"
-                save()
-                raise KeyboardInterrupt
-            entry["status"] = "completed"
-            save()
-            log(f"{name}: done in {entry['wall_time_s']:.1f} s: {_describe(info)}", progress)
+        with _INTERRUPTS:
+            _run_stages(cfg, directory, plan, stages, old_stages, force, progress, params, save, failed)
     except KeyboardInterrupt:
         manifest["status"] = "interrupted"
         manifest["finished"] = _now()
@@ -419,6 +432,67 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
     if failed and throw:
         raise StudyError(f"stage(s) {', '.join(failed)} failed (see {directory / MANIFEST})", manifest)
     return manifest
+
+
+def _run_stages(cfg, directory, plan, stages, old_stages, force, progress, params, save, failed):
+    """Run the planned stages in order, recording each in `stages` and saving the manifest."""
+    for name in plan:
+        inputs = _figure_inputs(directory, stages) if name == "figures" else None
+        h = stage_hash(cfg, name, inputs)
+        prev = old_stages.get(name)
+        if not force and _fresh(directory, prev, h):
+            stages[name] = {**prev, "status": "skipped", "wall_time_s": 0.0,
+                            "computed_wall_time_s": prev.get("computed_wall_time_s", prev.get("wall_time_s"))}
+            log(f"{name}: up to date, skipped", progress)
+            save()
+            continue
+        log(f"{name}: running", progress)
+        entry = {"status": "running", "config_hash": h, "started": _now(), "outputs": {}}
+        stages[name] = entry
+        save()              # a hard kill (no Ctrl-C handler) then leaves "running", never "completed"
+        t0 = time.perf_counter()
+        try:
+            if name == "hbm":
+                info, outs, outcome = _run_hbm(cfg, directory, progress)
+            elif name == "figures":
+                info, outs, outcome = _run_figures(cfg, directory, inputs, params.n_mesh)
+            else:
+                info, outs, outcome = _run_ni(cfg, directory, name[3:], progress)
+        except KeyboardInterrupt:
+            entry.update(status="interrupted", error="KeyboardInterrupt")
+            raise
+        except Exception as err:           # recorded, and the other stages still run
+            if _INTERRUPTS.flag:           # the error is how a solver reported a Ctrl-C
+                entry.update(status="interrupted", error=f"KeyboardInterrupt ({type(err).__name__}: {err})")
+                raise KeyboardInterrupt from err
+            entry.update(status="failed", error=f"{type(err).__name__}: {err}",
+                         traceback=traceback.format_exc(limit=8))
+            failed.append(name)
+            log(f"{name}: FAILED: {type(err).__name__}: {err}", progress)
+            continue
+        finally:
+            entry["wall_time_s"] = round(time.perf_counter() - t0, 3)
+            entry["computed_wall_time_s"] = entry["wall_time_s"]
+            save()
+        if _INTERRUPTS.flag:
+            outcome = "interrupted"        # a Ctrl-C the solver swallowed (e.g. as a CVODES failure)
+        entry.update(info=info, outputs=_digests(directory, outs))
+        _retire(directory, prev, keep=outs)
+        if outcome == "interrupted":
+            # The solver caught Ctrl-C and returned what it had: keep it, never skip it.
+            entry["status"] = "interrupted"
+            save()
+            raise KeyboardInterrupt
+        if outcome == "failed":
+            # Partial results are kept and hashed, but the stage reruns next time.
+            entry.update(status="failed", error=info.get("message", "the solver failed"))
+            failed.append(name)
+            save()
+            log(f"{name}: FAILED after {entry['wall_time_s']:.1f} s: {_describe(info)}", progress)
+            continue
+        entry["status"] = "completed"
+        save()
+        log(f"{name}: done in {entry['wall_time_s']:.1f} s: {_describe(info)}", progress)
 
 
 def _describe(info: dict) -> str:

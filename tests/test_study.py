@@ -292,6 +292,54 @@ def test_interrupted_sweep_keeps_its_points_but_is_not_final(tmp_path, monkeypat
     assert len(read_csv(d / "results/sweep_up.csv")["Lambda"]) == 5
 
 
+def test_sweep_that_stopped_at_a_failing_point_is_recorded_and_retried(tmp_path, monkeypatch):
+    """CasADi turns a Ctrl-C inside CVODES into an integrator failure: such a sweep is not final."""
+    d = write_study(tmp_path / "s")
+    import gearhbm.integrate as integrate
+    real = integrate.sweep
+
+    def failing(model, lam, **kw):
+        res = real(model, lam[:3], **kw)
+        res.meta.update(status="failed", message="CVODES failed at Lambda = 1.0")
+        return res
+    monkeypatch.setattr(integrate, "sweep", failing)
+    m = run_study(d, progress=False)
+    assert m["status"] == "failed"
+    assert m["stages"]["ni_up"]["status"] == m["stages"]["ni_down"]["status"] == "failed"
+    assert "CVODES failed" in m["stages"]["ni_up"]["error"]
+    assert len(read_csv(d / "results/sweep_up.csv")["Lambda"]) == 3      # partial result kept
+    monkeypatch.undo()
+    m = run_study(d, progress=False)
+    assert m["stages"]["ni_up"]["status"] == "completed" and m["stages"]["hbm"]["status"] == "skipped"
+    assert len(read_csv(d / "results/sweep_up.csv")["Lambda"]) == 5
+
+
+def test_ctrl_c_swallowed_by_the_solver_still_stops_the_study(tmp_path, monkeypatch):
+    """A real SIGINT, caught and turned into a failure inside the solver (as CasADi does)."""
+    import signal
+    d = write_study(tmp_path / "s")
+    import gearhbm.integrate as integrate
+    real = integrate.sweep
+
+    def swallowing(model, lam, **kw):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(10**6):          # the handler runs between bytecodes
+                pass
+        except KeyboardInterrupt:
+            pass
+        res = real(model, lam[:1], **kw)
+        res.meta.update(status="failed", message="CVODES: rhs failed")
+        return res
+    monkeypatch.setattr(integrate, "sweep", swallowing)
+    with pytest.raises(KeyboardInterrupt):
+        run_study(d, progress=False)
+    m = manifest_of(d)
+    assert m["status"] == "interrupted" and m["stages"]["ni_up"]["status"] == "interrupted"
+    assert "ni_down" not in m["stages"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler     # handler restored
+
+
 def test_bad_config_writes_nothing(tmp_path):
     d = write_study(tmp_path / "s", TINY.replace("time_points = 64", "time_points = 4"))
     with pytest.raises(ConfigError) as info:
