@@ -99,6 +99,8 @@ class FloquetOptions:
         relative error of M): exact 5e-3 sample / 8e-6 average; eps = 1e-3: 1e-3 / 7e-6;
         eps = 0.01: 6e-6 / 1e-5; eps = 0.05: 1e-8 / 8e-6. Sampling is 4th order once the
         smoothing is resolved by the step, averaging is 2nd order but immune to the kinks.
+    refine : double the RK4 steps (once per factor 2) while Lambda < 0.4 omega_max, so that the
+        step resolves the fastest linear mode at low mesh frequency (see ``Floquet.level``).
     """
 
     method: str = "rk4"
@@ -111,6 +113,7 @@ class FloquetOptions:
     cvodes_method: str = "adams"
     max_num_steps: int = 100000
     slope: str = "auto"
+    refine: bool = True
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -129,6 +132,8 @@ class FloquetOptions:
             raise ConfigError("stability.cvodes_method", self.cvodes_method, "'adams' or 'bdf'")
         if not _is_int(self.max_num_steps) or self.max_num_steps < 100:
             raise ConfigError("stability.max_num_steps", self.max_num_steps, "an integer >= 100")
+        if not isinstance(self.refine, (bool, np.bool_)):
+            raise ConfigError("stability.refine", self.refine, "true or false")
         if self.slope not in ("auto", "sample", "average"):
             raise ConfigError("stability.slope", self.slope, "'auto', 'sample' or 'average'")
 
@@ -508,13 +513,42 @@ class Floquet:
         self._xb = np.zeros(self.n_x)
         self._Pb = np.zeros(self.layout.size)
         self._Mb = np.zeros(n2 * n2)
-        self._buf, self._eval = self.function.buffer()
-        self._buf.set_arg(0, memoryview(self._xb))
-        self._buf.set_arg(1, memoryview(self._Pb))
-        self._buf.set_res(0, memoryview(self._Mb))
+        self._buffers: dict = {}
+        self._eval = self._buffer(0)
         self._maps: dict = {}
         s = self.layout.split(np.arange(self.layout.size))
         self._c_diag = np.array([int(s["C"][i][i]) for i in range(self.n_mesh)])
+
+    def _buffer(self, level: int):
+        """Evaluator of the RK4 function with steps * 2**level steps per mesh cycle (built lazily)."""
+        ev = self._buffers.get(level)
+        if ev is None:
+            opts = self.options if level == 0 else replace(self.options, steps=self.options.steps * 2**level)
+            f = self.function if level == 0 else _function(self.shape, self.R, self.m, opts, self.slope)
+            buf, ev = f.buffer()
+            buf.set_arg(0, memoryview(self._xb))
+            buf.set_arg(1, memoryview(self._Pb))
+            buf.set_res(0, memoryview(self._Mb))
+            self._buffers[level] = (buf, ev)   # the buffer object must stay alive with its evaluator
+            ev = (buf, ev)
+        return ev[1]
+
+    def level(self, P) -> int:
+        """Step refinement for this Lambda: the RK4 step must resolve the fastest linear mode.
+
+        ``steps`` is per mesh cycle, so at low Lambda a step spans more of the fastest natural
+        period and the error grows like Lambda**-4.5 (measured: Liouville error 2.6e-5 at
+        Lambda = 0.2 with 512 steps on the paper preset). Doubling the steps while
+        Lambda < 0.4 omega_max keeps it below ~1e-7.
+        """
+        if self.options.method != "rk4" or not self.options.refine:
+            return 0
+        s = self.layout.split(np.asarray(P, dtype=float))
+        W = np.array(s["W"], dtype=float)
+        kmax = 1 + np.sum(np.abs(np.array(s["kh"], dtype=float))) if self.shape.n_stiffness_harmonics else 1
+        wmax = math.sqrt(max(np.max(np.abs(np.linalg.eigvals(W))) * kmax, 1e-12))
+        ratio = 0.4 * wmax / float(P[0])
+        return 0 if ratio <= 1 else min(6, math.ceil(math.log2(ratio)))
 
     def period(self, P) -> float:
         """T = 2 pi q m / Lambda."""
@@ -546,7 +580,7 @@ class Floquet:
         self._xb[:] = x
         self._Pb[:] = P
         try:
-            self._eval()
+            (self._eval if self.options.method != "rk4" else self._buffer(self.level(P)))()
         except RuntimeError as err:
             raise ConvergenceError(f"Floquet {self.options.method} integration failed: "
                                    f"{str(err).splitlines()[-1]}") from None
