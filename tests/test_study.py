@@ -137,6 +137,48 @@ def test_output_columns_are_the_documented_ones(finished):
         assert np.all(np.diff(s["Lambda"]) > 0) == (direction == "up")
 
 
+def test_two_mesh_study_columns_and_figures(tmp_path):
+    """Coarse two-mesh run: the issue's column names for p1 and p2, and every figure."""
+    text = """
+    [model]
+    preset = "al-shyyab-kahraman-2005"
+    [hbm]
+    harmonics = 3
+    time_points = 64
+    [continuation]
+    start = 0.3
+    stop = 0.45
+    ds = 0.05
+    [stability]
+    steps = 64
+    jit = false
+    [ni]
+    sweep = "up"
+    step = 0.15
+    transient_periods = 20
+    max_period = 1
+    record_periods = 1
+    samples_per_period = 32
+    harmonics = 3
+    [figures]
+    dpi = 30
+    """
+    d = write_study(tmp_path / "two", "\n".join(line.strip() for line in text.splitlines()))
+    m = run_study(d, progress=False)
+    assert m["status"] == "completed"
+    b = list(read_csv(d / "results/branch.csv"))
+    assert b[:12] == ["branch", "Lambda", "p1_rms", "p2_rms", "p1_mean", "p2_mean",
+                      "p1_A1", "p1_A2", "p1_A3", "p2_A1", "p2_A2", "p2_A3"]
+    assert [c for c in b if c.startswith("mu") and c != "mu_abs_max"] == \
+        [f"mu{j}_{p}" for j in range(1, 5) for p in ("re", "im")]
+    assert list(read_csv(d / "results/sweep_up.csv"))[:6] == \
+        ["Lambda", "p1_rms", "p2_rms", "p1_mean", "p2_mean", "period"]
+    assert list(read_csv(d / "results/special_points.csv"))[:4] == ["kind", "Lambda", "p1_rms", "p2_rms"]
+    assert sorted(p.name for p in (d / "figures").iterdir()) == \
+        ["harmonics_p1.png", "harmonics_p2.png", "mean.png", "rms.png"]
+    assert not (d / "results/sweep_down.csv").exists()
+
+
 def test_hbm_and_ni_agree_on_the_tiny_study(finished):
     """Where NI is period-1 and HBM is stable and unique, their rms agree (R = 2: to 5 %)."""
     d, _ = finished
