@@ -119,6 +119,12 @@ def _newton(prob: _Problem, y0, t, y_pred, opts: ContinuationOptions):
         except np.linalg.LinAlgError:
             break
         y = y + dy
+        if np.max(np.abs(dy)) <= 0.1 * opts.tol ** 0.5:
+            # Quadratic convergence: the step was tiny, so the Jacobian at the previous iterate
+            # serves the tangent; the residual itself is still re-checked (cheaper than r and J).
+            nr = float(np.max(np.abs(prob.hb.residual(y[:-1], prob.P(y[-1])))))
+            if nr <= opts.tol:
+                return y, J, it + 1
     raise ConvergenceError(f"corrector: residual {nr:.2e} after {it} iterations")
 
 
@@ -310,7 +316,7 @@ class _Rows:
 
     def __init__(self, hb, prob, floq):
         self.hb, self.prob, self.floq = hb, prob, floq
-        self.y, self.mu, self.lio, self.stable, self.contact, self.nit, self.ds = [], [], [], [], [], [], []
+        self.y, self.mu, self.lio, self.stable, self.nit, self.ds = [], [], [], [], [], []
         self.n = 0
         self._last_eval = None
 
@@ -324,7 +330,6 @@ class _Rows:
         self.y.append(y.copy())
         self.nit.append(nit)
         self.ds.append(ds)
-        self.contact.append(self.hb.contact(y[:-1], self.prob.P(y[-1])))
         if fr is not None:
             self.mu.append(fr.multipliers)
             self.lio.append(fr.liouville_error)
@@ -357,6 +362,12 @@ class _Rows:
             self._last_eval = (yb.copy(), fb)
             na, nb = self._n_unstable(fa), self._n_unstable(fb)
             if na != nb:
+                from .floquet import crossing_between
+                if fold and crossing_between(fa.multipliers, fb.multipliers,
+                                             self.floq.options.unstable_tol) == "fold":
+                    # A real multiplier through +1 at the fold just found: the same event.
+                    out[0].multiplier = complex(1.0)
+                    return out
                 k = min(na, nb)  # index (descending modulus) of the multiplier that crosses
 
                 def psi(y, J, t):
@@ -429,8 +440,9 @@ class _Rows:
             stable=np.array(self.stable) if has_f else None,
             multipliers=np.array(self.mu) if has_f else None,
             liouville_error=np.array(self.lio) if has_f else None,
-            contact=np.array(self.contact), n_newton=np.array(self.nit), ds=np.array(self.ds),
-            special_points=sorted(special, key=lambda s: s.index),
+            contact=self.hb.contact_many(Y[:, :-1], [self.prob.P(l) for l in Y[:, -1]]),
+            n_newton=np.array(self.nit), ds=np.array(self.ds),
+            special_points=_merge_near_folds(sorted(special, key=lambda s: s.index)),
             status=status, message=message or "reached the end of the range",
             meta={"time_points": self.hb.Q, "smoothing": self.hb.model.smoothing,
                   "wall_time": time.perf_counter() - t0, "points": len(self.y)},
@@ -440,3 +452,25 @@ class _Rows:
 def _amps(hb, x):
     from . import fourier
     return fourier.amplitudes(np.asarray(x).reshape(hb.n_mesh, hb.nc))
+
+
+def _merge_near_folds(points, rows: int = 3, dparam: float = 0.01):
+    """Fold the +1 events that belong to a nearby fold into it.
+
+    At a fold a real multiplier passes +1 and det([J; t]) may flip; with the exact dead zone and
+    a truncated basis, the Floquet crossing of the HB orbit and the HB fold do not coincide
+    exactly (measured 0.005 apart at R = 3 on the Fig. 2 case), so a "branch_point" a few rows
+    from a fold is the same event, not a symmetry-breaking bifurcation.
+    """
+    folds = [p for p in points if p.kind == "fold"]
+    out = []
+    for p in points:
+        if p.kind == "branch_point":
+            near = [f for f in folds if abs(f.index - p.index) <= rows or abs(f.param - p.param) <= dparam]
+            if near:
+                f = min(near, key=lambda f: abs(f.param - p.param))
+                if f.multiplier is None and p.multiplier is not None:
+                    f.multiplier = p.multiplier
+                continue
+        out.append(p)
+    return out

@@ -397,8 +397,22 @@ def _build_rk4(shape: Shape, R: int, m: int, opts: FloquetOptions, slope: str) -
         # calling libm: 100 -> 63 us per call. Safe here: inputs are checked finite before the
         # call, the output after it, and C fmax already swallows NaN.
         fopts = {"jit": True, "compiler": "shell", "jit_temp_suffix": True,
-                 "jit_options": {"flags": ["-O1", "-ffinite-math-only"], "verbose": False}}
+                 "jit_options": {"flags": ["-O1", "-ffinite-math-only"], "verbose": False,
+                                 "directory": _jit_directory()}}
     return ca.Function("floquet_rk4", [xm, Pm], [M], ["x", "P"], ["M"], fopts)
+
+
+_JIT_DIR: list = []
+
+
+def _jit_directory() -> str:
+    """A private temporary folder for the generated C and shared objects, so that JIT compiles
+    never litter the user's working directory (CasADi deletes its files when the functions are
+    freed; a hard-killed run leaves them in the system temp folder, not in the study)."""
+    if not _JIT_DIR:
+        import tempfile
+        _JIT_DIR.append(tempfile.mkdtemp(prefix="gearhbm_jit_") + os.sep)
+    return _JIT_DIR[0]
 
 
 def _build_cvodes(shape: Shape, R: int, m: int, opts: FloquetOptions) -> ca.Function:

@@ -61,6 +61,29 @@ class PeriodicSolution:
         return paper_rms(self.amplitudes(), n_harmonics)
 
 
+class _Evaluator:
+    """Calls a CasADi Function on preallocated arrays (a FunctionBuffer).
+
+    Converting NumPy arguments to DM costs tens of microseconds per call, as much as evaluating
+    the whole residual; continuation makes thousands of calls. Not thread-safe (one per solver).
+    """
+
+    def __init__(self, f, n_in, n_out):
+        self._buf, self._eval = f.buffer()
+        self._args = [np.zeros(n) for n in n_in]
+        self._res = [np.zeros(n) for n in n_out]
+        for i, a in enumerate(self._args):
+            self._buf.set_arg(i, memoryview(a))
+        for i, r in enumerate(self._res):
+            self._buf.set_res(i, memoryview(r))
+
+    def __call__(self, *args):
+        for a, v in zip(self._args, args):
+            a[:] = np.ravel(v)
+        self._eval()
+        return [r.copy() for r in self._res]
+
+
 class HarmonicBalance:
     """Harmonic-balance residual of a gear-train model.
 
@@ -94,6 +117,9 @@ class HarmonicBalance:
             _CACHE[key] = self._build()
         self._f_res, self._f_jac, self._f_jac_p, self._sym = _CACHE[key]
         self._E = fourier.synthesis_matrix(self.R, self.Q)
+        m = model.layout.size
+        self._res_call = _Evaluator(self._f_res, [self.n, m], [self.n])
+        self._jac_call = _Evaluator(self._f_jac, [self.n, m, m], [self.n, self.n * self.n, self.n])
 
     # --- construction ---------------------------------------------------------------------------
     def fundamental(self, Lambda):
@@ -195,13 +221,17 @@ class HarmonicBalance:
 
     # --- evaluation -----------------------------------------------------------------------------
     def residual(self, x, P) -> np.ndarray:
-        return np.asarray(self._f_res(x, P)).ravel()
+        return self._res_call(x, P)[0]
 
     def jacobian(self, x, P, dP=None):
         """Residual, d r/d x (exact) and, if dP is given, the directional derivative (d r/d P) dP."""
-        r, J, jp = self._f_jac(x, P, np.zeros(len(P)) if dP is None else dP)
-        r, J = np.asarray(r).ravel(), np.asarray(J)
-        return (r, J) if dP is None else (r, J, np.asarray(jp).ravel())
+        r, J, jp = self._jac_call(x, P, self._zero_dP if dP is None else dP)
+        J = J.reshape(self.n, self.n, order="F")   # CasADi is column-major
+        return (r, J) if dP is None else (r, J, jp)
+
+    @property
+    def _zero_dP(self):
+        return np.zeros(self.model.layout.size)
 
     def jacobian_P(self, x, P) -> np.ndarray:
         return np.asarray(self._f_jac_p(x, P))
@@ -216,8 +246,18 @@ class HarmonicBalance:
         return (self._E @ np.asarray(x).reshape(self.n_mesh, self.nc).T).T
 
     def contact(self, x, P) -> np.ndarray:
-        b = np.asarray(P)[[self.model.layout.index[f"b{i + 1}"] for i in range(self.n_mesh)]]
-        return contact_regime(self.samples(x), b)
+        """Contact regime per mesh (see results.contact_regime)."""
+        return self.contact_many([x], [P])[0]
+
+    def contact_many(self, X, Ps) -> np.ndarray:
+        """Contact regimes (N, L) of N solutions at once."""
+        X = np.asarray(X, dtype=float).reshape(-1, self.n_mesh, self.nc)
+        ib = [self.model.layout.index[f"b{i + 1}"] for i in range(self.n_mesh)]
+        B = np.asarray(Ps, dtype=float)[:, ib]
+        p = X @ self._E.T                                  # (N, L, Q)
+        if np.ptp(B, axis=0).max(initial=0.0) == 0:         # one backlash for all: one call
+            return contact_regime(p, B[0])
+        return np.array([contact_regime(pi, bi) for pi, bi in zip(p, B)])
 
     def initial_guess(self, P) -> np.ndarray:
         """Static equilibrium in contact (the linear limit at low frequency)."""

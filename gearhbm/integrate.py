@@ -196,6 +196,8 @@ def _run(model, Pv, y0, n_periods, per_period, opts, Lambda) -> np.ndarray:
     try:
         X = np.array(F(x0=y0, p=Pv)["xf"], dtype=float)
     except RuntimeError as e:
+        if "KeyboardInterrupt" in str(e):  # CasADi turns Ctrl-C inside CVODES into a RuntimeError
+            raise KeyboardInterrupt from None
         lines = str(e).strip().splitlines()
         why = (lines[-1] if lines else repr(e)).rstrip(". ")
         raise ConvergenceError(

@@ -31,16 +31,18 @@ def true_rms(amps: np.ndarray) -> np.ndarray:
 
 def contact_regime(p_samples: np.ndarray, backlash: np.ndarray) -> np.ndarray:
     """Per mesh: 0 no tooth separation, 1 single-sided impact (loss of contact only),
-    2 double-sided impact (back-side contact), from time samples p (L x Q).
+    2 double-sided impact (back-side contact), from time samples p of shape (..., L, Q).
 
     The loaded flank is the side of the mean displacement.
     """
-    p = np.atleast_2d(p_samples)
+    p = np.asarray(p_samples, dtype=float)
+    if p.ndim == 1:
+        p = p[None, :]
     b = np.asarray(backlash, dtype=float)[:, None]
-    side = np.where(np.mean(p, axis=1, keepdims=True) >= 0, 1.0, -1.0)
+    side = np.where(np.mean(p, axis=-1, keepdims=True) >= 0, 1.0, -1.0)
     q = p * side
-    sep = np.any(q < b, axis=1)
-    back = np.any(q < -b, axis=1)
+    sep = np.any(q < b, axis=-1)
+    back = np.any(q < -b, axis=-1)
     return np.where(back, 2, np.where(sep, 1, 0))
 
 
@@ -141,16 +143,13 @@ class Branch:
 
     # --- persistence ---------------------------------------------------------------------------
     def save(self, path) -> None:
-        from .io import atomic_write_bytes, atomic_write_text
-        import io as _io
+        from .io import atomic_write_bytes, atomic_write_text, npz_bytes
         path = Path(path)
         arrays = {k: v for k, v in {
             "param": self.param, "x": self.x, "stable": self.stable, "multipliers": self.multipliers,
             "liouville_error": self.liouville_error, "contact": self.contact,
             "n_newton": self.n_newton, "ds": self.ds}.items() if v is not None}
-        buf = _io.BytesIO()
-        np.savez(buf, **arrays)
-        atomic_write_bytes(path.with_suffix(".npz"), buf.getvalue())
+        atomic_write_bytes(path.with_suffix(".npz"), npz_bytes(arrays))
         meta = {"parameter": self.parameter, "n_mesh": self.n_mesh, "harmonics": self.harmonics,
                 "period_multiple": self.period_multiple, "ratio_den": self.ratio_den,
                 "status": self.status, "message": self.message, "meta": self.meta,
