@@ -186,7 +186,7 @@ def _bp_test(J, t):
 def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 0.2,
                  stop: float = 2.6, *, options: ContinuationOptions | None = None,
                  stability=None, P0=None, x0=None, Lambda: float | None = None,
-                 progress=None) -> Branch:
+                 tangent=None, progress=None) -> Branch:
     """Follow a branch of periodic solutions from ``start`` to ``stop`` in ``parameter``.
 
     Parameters
@@ -200,6 +200,8 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
     P0 : parameter vector for the other parameters (default: the model's, at ``Lambda``).
     x0 : starting coefficients (default: static equilibrium).
     Lambda : the fixed mesh frequency when ``parameter`` is not Lambda.
+    tangent : initial direction in (x, lam) space (length n + 1) instead of "increasing lam";
+        branch switching starts on the old branch's solution with the new branch's direction.
     progress : callable(value, npoints) called after every accepted step.
     """
     opts = options or ContinuationOptions()
@@ -230,9 +232,15 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
     y = np.concatenate([sol.x, [start]])
     sgn = 1.0 if stop > start else -1.0
     r, J = prob.eval(y)
-    e = np.zeros(len(y))
-    e[-1] = sgn
-    t = _tangent(J, e)
+    if tangent is None:
+        e = np.zeros(len(y))
+        e[-1] = sgn
+        t = _tangent(J, e)
+    else:
+        t = np.asarray(tangent, dtype=float).ravel()
+        if t.shape != y.shape or not np.all(np.isfinite(t)) or not np.linalg.norm(t) > 0:
+            raise ConfigError("continuation.tangent", t.shape, f"a finite nonzero vector of length {len(y)}")
+        t = t / np.linalg.norm(t)
     corrector = _newton if opts.corrector == "newton" else _CasadiCorrector(prob, opts.corrector, opts)
 
     def correct(y_start, t_ref, y_pred):
