@@ -293,7 +293,10 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
             special += rows.detect(y, t, J, y_new, t_new, J_new, correct, opts, ds)
             rows.add(y_new, J_new, nit, ds)
             y, t, J = y_new, t_new, J_new
-            if (y[-1] - start) * sgn < -1e-6 * max(1.0, abs(start)):
+            # Behind the start: with the default tangent the branch turned back; with a given
+            # tangent (branch switching) it may go either way, so allow one range length.
+            behind = 1e-6 * max(1.0, abs(start)) if tangent is None else abs(stop - start)
+            if (y[-1] - start) * sgn < -behind:
                 status, message = "left_range", f"branch turned back past start at {parameter} = {y[-1]:.6g}"
                 break
             if nit <= opts.newton_fast:
