@@ -416,6 +416,8 @@ def sweep(model, Lambdas, direction: str = "up", y0=None, options: IntegrationOp
         contact=stack("contact", (L,), dtype=int),
         poincare=[r["poincare"] for r in rows],
         final_state=stack("final_state", (2 * L,)),
+        coefficients=np.array([r["coefficients"][:, :2 * H + 1] if r["period"] == 1
+                               else np.full((L, 2 * H + 1), np.nan) for r in rows]).reshape(k, L, 2 * H + 1),
         meta={"status": status, "message": message, "n_requested": int(n), "n_done": k,
               "options": opts.as_dict(), "integrator": "cvodes", "smoothing": model.smoothing,
               "elapsed_s": time.perf_counter() - t_start},

@@ -194,6 +194,7 @@ class SweepResult:
     contact: np.ndarray | None = None
     poincare: list | None = None   # per point: (n_sections, 2L) Poincare samples after the transient
     final_state: np.ndarray | None = None
+    coefficients: np.ndarray | None = None   # (N, L, 2R+1) of period-1 points (NaN otherwise)
     meta: dict = field(default_factory=dict)
 
     def table(self) -> dict:
