@@ -103,12 +103,16 @@ class _Problem:
 def _newton(prob: _Problem, y0, t, y_pred, opts: ContinuationOptions):
     """Newton on [r; t.(y - y_pred)] = 0. Returns (y, J_y at y, iterations) or raises."""
     y = y0.copy()
+    history = []
     for it in range(opts.max_newton + 1):
         r, J = prob.eval(y)
         nr = float(np.max(np.abs(r)))
         arc = float(t @ (y - y_pred))
         if not np.isfinite(nr):
             break
+        history.append(nr)
+        if it >= 3 and nr > 0.5 * history[-3]:
+            break  # not converging: a smaller step is cheaper than more iterations
         if nr <= opts.tol and abs(arc) <= max(opts.tol, 1e-12):
             return y, J, it
         if it == opts.max_newton:

@@ -99,7 +99,7 @@ class FloquetOptions:
         relative error of M): exact 5e-3 sample / 8e-6 average; eps = 1e-3: 1e-3 / 7e-6;
         eps = 0.01: 6e-6 / 1e-5; eps = 0.05: 1e-8 / 8e-6. Sampling is 4th order once the
         smoothing is resolved by the step, averaging is 2nd order but immune to the kinks.
-    refine : double the RK4 steps (once per factor 2) while Lambda < 0.4 omega_max, so that the
+    refine : double the RK4 steps (once per factor 2) while Lambda < 0.3 omega_max, so that the
         step resolves the fastest linear mode at low mesh frequency (see ``Floquet.level``).
     """
 
@@ -553,15 +553,16 @@ class Floquet:
         ``steps`` is per mesh cycle, so at low Lambda a step spans more of the fastest natural
         period and the error grows like Lambda**-4.5 (measured: Liouville error 2.6e-5 at
         Lambda = 0.2 with 512 steps on the paper preset). Doubling the steps while
-        Lambda < 0.4 omega_max keeps it below ~1e-7.
+        Lambda < 0.3 omega_max (omega_max from W and the peak stiffness) keeps it below ~3e-7.
         """
         if self.options.method != "rk4" or not self.options.refine:
             return 0
         s = self.layout.split(np.asarray(P, dtype=float))
         W = np.array(s["W"], dtype=float)
-        kmax = 1 + np.sum(np.abs(np.array(s["kh"], dtype=float))) if self.shape.n_stiffness_harmonics else 1
+        kh = np.abs(np.array(s["kh"], dtype=float)).reshape(self.n_mesh, -1)
+        kmax = 1 + float(np.max(np.sum(kh, axis=1), initial=0.0))   # peak of the stiffest mesh
         wmax = math.sqrt(max(np.max(np.abs(np.linalg.eigvals(W))) * kmax, 1e-12))
-        ratio = 0.4 * wmax / float(P[0])
+        ratio = 0.3 * wmax / float(P[0])
         return 0 if ratio <= 1 else min(6, math.ceil(math.log2(ratio)))
 
     def period(self, P) -> float:
