@@ -277,6 +277,23 @@ def continue_along(hb, x0, param, direction, bounds, *, parameter="Lambda", both
     return join_halves(minus, plus)
 
 
+def _drop_start_artifacts(branch: Branch, param: float, rel: float = 1e-6) -> Branch:
+    """Remove the folds and branch points located at the switching point itself.
+
+    Where the old solution does not touch the clearance the equations are linear in the new
+    direction: the new branch leaves vertically (at constant parameter) until the motion loses
+    contact, and the parameter component of the tangent flips sign by rounding along that
+    segment. Those "folds" are the bifurcation being switched at, not new events.
+    """
+    tol = rel * max(1.0, abs(param))
+    keep, drop = [], []
+    for s in branch.special_points:
+        (drop if s.kind in ("fold", "branch_point") and abs(s.param - param) <= tol else keep).append(s)
+    branch.special_points = keep
+    branch.meta["dropped_special_points"] = [{"kind": s.kind, "param": s.param} for s in drop]
+    return branch
+
+
 # --- the user-facing switches -----------------------------------------------------------------
 def switch_at_period_doubling(model, point, *, harmonics: int, time_points: int, bounds,
                               period_multiple: int = 1, parameter: str = "Lambda", both: bool = True,
@@ -317,6 +334,7 @@ def switch_at_period_doubling(model, point, *, harmonics: int, time_points: int,
     hb2 = HarmonicBalance(model, harmonics, time_points, period_multiple=2 * m1)
     br = continue_along(hb2, dp.x, dp.param, d, bounds, parameter=parameter, both=both,
                         options=options, stability=stability, P0=P0, Lambda=Lambda, progress=progress)
+    _drop_start_artifacts(br, dp.param)
     br.meta["switch"] = {"kind": "period_doubling", "param": dp.param, "from_period": m1,
                          "located": dp.located, "sigma": dp.sigma, "direction": source,
                          "floquet_cosine": dp.floquet_cosine,
@@ -361,5 +379,6 @@ def switch_at_branch_point(hb, branch: Branch, point: SpecialPoint, *, bounds, b
     d, s = branch_point_direction(hb, point.x, point.param, t, parameter=branch.parameter, P0=P0, Lambda=Lambda)
     br = continue_along(hb, point.x, point.param, d, bounds, parameter=branch.parameter, both=both,
                         options=options, stability=stability, P0=P0, Lambda=Lambda, progress=progress)
+    _drop_start_artifacts(br, float(point.param))
     br.meta["switch"] = {"kind": "branch_point", "param": float(point.param), "singular_values": s.tolist()}
     return br
