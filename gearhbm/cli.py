@@ -107,7 +107,12 @@ def _cmd_info(args) -> int:
 # --- run / check / verify ---------------------------------------------------------------------------
 def _cmd_run(args) -> int:
     from .study import MANIFEST, run_study, stage_summary
-    manifest = run_study(args.directory, only=args.only, force=args.force, progress=not args.quiet)
+    from .cases import make_executor
+    if args.jobs < 1:
+        raise ConfigError("--jobs", args.jobs, "an integer >= 1")
+    executor = make_executor(args.jobs, args.scheduler) if args.scheduler else None
+    manifest = run_study(args.directory, only=args.only, force=args.force, progress=not args.quiet,
+                         jobs=args.jobs, executor=executor)
     if not args.quiet:
         print(f"{manifest['study'].get('name') or args.directory}: {manifest['status']} "
               f"in {manifest['wall_time_s']:.1f} s")
@@ -127,6 +132,11 @@ def _cmd_check(args) -> int:
         stages = ["hbm"] + ([f"ni_{x}" for x in cfg.ni.directions] if cfg.ni else []) + \
             (["figures"] if cfg.figures.enabled else [])
         c = cfg.continuation
+        if cfg.kind == "cases":
+            stages = [case.stage for case in cfg.cases] + (["figures"] if cfg.figures.enabled else [])
+        elif cfg.kind == "bifurcation":
+            stages = [f"bifurcation {cfg.bifurcation.start:g}..{cfg.bifurcation.stop:g} "
+                      f"in {cfg.bifurcation.chunks} chunk(s)"]
         print(f"{cfg.path}: ok ({p.n_mesh} mesh(es), R = {cfg.hbm.harmonics}, Q = {cfg.hbm.time_points}, "
               f"{c.parameter} {c.start:g}..{c.stop:g}; stages {', '.join(stages)})")
     return EXIT_OK
@@ -184,6 +194,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--only", choices=("hbm", "ni", "figures"), help="run only this part")
     r.add_argument("--force", action="store_true", help="recompute even up-to-date stages")
     r.add_argument("--quiet", action="store_true", help="no progress or summary output")
+    r.add_argument("--jobs", "-j", type=int, default=1,
+                   help="worker processes for the cases of a multi-case or bifurcation study (default 1)")
+    r.add_argument("--scheduler", default=None, help=argparse.SUPPRESS)   # reserved: cluster executors
     r.set_defaults(func=_cmd_run)
 
     i = sub.add_parser("info", help="dimensionless coefficients, natural frequencies, static deflections")

@@ -29,7 +29,11 @@ from .params import ModelParams, as_fraction
 
 STUDY_FILE = "study.toml"
 
-SECTIONS = ("study", "model", "gears", "hbm", "continuation", "stability", "ni", "figures")
+SECTIONS = ("study", "model", "gears", "hbm", "continuation", "stability", "ni", "figures", "cases", "grid",
+            "bifurcation")
+STUDY_KINDS = ("single", "cases", "bifurcation")
+# Sections a case may change (a deep patch of the base study); figures and [study] are shared.
+CASE_SECTIONS = ("model", "gears", "hbm", "continuation", "stability", "ni")
 
 # Keys of an explicit dimensionless model ([model] or [model.dimensionless]).
 DIMENSIONLESS_KEYS = ("stiffness", "damping", "force", "backlash", "mesh1_stiffness",
@@ -158,13 +162,17 @@ class StudySection:
     name: str = ""
     description: str = ""
     reference: str = ""
+    kind: str = "single"      # "cases" with [[cases]] / [grid], "bifurcation" with [bifurcation]
 
-    KEYS = ("name", "description", "reference")
+    KEYS = ("name", "description", "reference", "kind")
 
     @classmethod
     def from_dict(cls, d: dict) -> "StudySection":
         _check_keys("study", d, cls.KEYS)
-        return cls(**{k: _string(f"study.{k}", d[k]) for k in cls.KEYS if k in d})
+        out = {k: _string(f"study.{k}", d[k]) for k in cls.KEYS if k in d and k != "kind"}
+        if "kind" in d:
+            out["kind"] = _string("study.kind", d["kind"], STUDY_KINDS)
+        return cls(**out)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -188,23 +196,30 @@ class ModelSection:
     dimensionless: dict = field(default_factory=dict)
     gears: dict = field(default_factory=dict)
     label: str = ""
+    set: dict = field(default_factory=dict)      # named parameters assigned last (kappa = 0.1)
 
-    PRESET_KEYS = ("preset", "convention", "omega_c", "overrides", "dimensionless", "label")
-    GEARS_KEYS = ("convention", "omega_c", "dimensionless", "label")
+    PRESET_KEYS = ("preset", "convention", "omega_c", "overrides", "dimensionless", "label", "set")
+    GEARS_KEYS = ("convention", "omega_c", "dimensionless", "label", "set")
 
     @classmethod
     def from_dict(cls, model: dict, gears: dict | None) -> "ModelSection":
         model = dict(model)
         label = _string("model.label", model.pop("label")) if "label" in model else ""
+        assigned = _set_values("model.set", model.pop("set")) if "set" in model else {}
+        sec = cls._from_dict(model, gears, label)
+        return dataclasses.replace(sec, set=assigned) if assigned else sec
+
+    @classmethod
+    def _from_dict(cls, model: dict, gears: dict | None, label: str) -> "ModelSection":
         if gears is not None:
             _table("gears", gears)
             cls._no_coefficients(model)
-            _check_keys("model", model, tuple(k for k in cls.GEARS_KEYS if k != "label"))
+            _check_keys("model", model, tuple(k for k in cls.GEARS_KEYS if k not in ("label", "set")))
             return cls(source="gears", gears=_gear_values("gears", gears), label=label,
                        **cls._conversion(model))
         if "preset" in model:
             cls._no_coefficients(model)
-            _check_keys("model", model, tuple(k for k in cls.PRESET_KEYS if k != "label"))
+            _check_keys("model", model, tuple(k for k in cls.PRESET_KEYS if k not in ("label", "set")))
             preset = _string("model.preset", model["preset"])
             try:
                 parameter_sets.gear_data(preset)        # unknown names fail here, with a suggestion
@@ -247,7 +262,8 @@ class ModelSection:
 
     def to_dict(self) -> dict:
         if self.source == "explicit":
-            return {**self.coefficients, **({"label": self.label} if self.label else {})}
+            return {**self.coefficients, **({"label": self.label} if self.label else {}),
+                    **({"set": dict(self.set)} if self.set else {})}
         d = {"preset": self.preset} if self.source == "preset" else {}
         d["convention"] = self.convention
         if self.omega_c is not None:
@@ -258,6 +274,8 @@ class ModelSection:
             d["overrides"] = dict(self.overrides)
         if self.dimensionless:
             d["dimensionless"] = dict(self.dimensionless)
+        if self.set:
+            d["set"] = dict(self.set)
         return d
 
     # --- the model itself -----------------------------------------------------------------------
@@ -269,13 +287,13 @@ class ModelSection:
             if self.source == "preset":
                 prefix = "model.overrides"
                 try:
-                    data = parameter_sets.gear_data(self.preset, **self.overrides)
+                    data = parameter_sets.gear_data(self.preset, **_resolve_stiffness(self.overrides))
                 except ConfigError as err:
                     raise _rename(err, {k: f"{prefix}.{k}" for k in self.overrides}) from None
             else:
                 prefix = "gears"
                 try:
-                    data = GearData(**self.gears)
+                    data = GearData(**_resolve_stiffness(self.gears))
                 except TypeError as err:            # a required field is missing
                     missing = [k for k in ("base_radius", "inertia", "mesh_stiffness", "torque",
                                            "characteristic_length", "backlash") if k not in self.gears]
@@ -288,6 +306,7 @@ class ModelSection:
                 raise _rename(err, {k: f"{prefix}.{k}" for k in keys}) from None
             if self.dimensionless:
                 p = _apply_dimensionless(p, self.dimensionless)
+        p = _apply_set(p, self.set)
         if self.label:
             p = p.replace(label=self.label)
         return p
@@ -297,7 +316,12 @@ def _gear_values(prefix: str, d: dict) -> dict:
     _check_keys(prefix, d, GEAR_KEYS)
     out = {}
     for k, v in d.items():
-        out[k] = _mesh_ratio(f"{prefix}.{k}", v) if k == "mesh_ratio" else _numbers(f"{prefix}.{k}", v)
+        if k == "mesh_ratio":
+            out[k] = _mesh_ratio(f"{prefix}.{k}", v)
+        elif k in STIFFNESS_KEYS and isinstance(v, dict):
+            out[k] = _stiffness_table(f"{prefix}.{k}", v)
+        else:
+            out[k] = _numbers(f"{prefix}.{k}", v)
     return out
 
 
@@ -308,9 +332,74 @@ def _dimensionless_values(prefix: str, d: dict) -> dict:
             out[k] = _mesh_ratio(f"{prefix}.{k}", v)
         elif k == "mesh_phase":
             out[k] = _number(f"{prefix}.{k}", v)
+        elif k in STIFFNESS_KEYS and isinstance(v, dict):
+            out[k] = _stiffness_table(f"{prefix}.{k}", v)
         else:
             out[k] = _numbers(f"{prefix}.{k}", v)
     return out
+
+
+STIFFNESS_KEYS = ("mesh1_stiffness", "mesh2_stiffness")
+STIFFNESS_TABLE_KEYS = ("contact_ratio", "harmonics", "single_pair_ratio")
+
+
+def _stiffness_table(name: str, t: dict) -> dict:
+    """{contact_ratio, harmonics, single_pair_ratio} with defaults filled (checked now)."""
+    from .stiffness import DEFAULT_SINGLE_PAIR_RATIO, contact_ratio_harmonics
+    _check_keys(name, t, STIFFNESS_TABLE_KEYS)
+    if "contact_ratio" not in t:
+        raise ConfigError(f"{name}.contact_ratio", None, "a number in (1, 2) (the involute contact ratio)")
+    out = {"contact_ratio": _number(f"{name}.contact_ratio", t["contact_ratio"], gt=1, lt=2),
+           "harmonics": _integer(f"{name}.harmonics", t.get("harmonics", 1), ge=1, le=64),
+           "single_pair_ratio": _number(f"{name}.single_pair_ratio",
+                                        t.get("single_pair_ratio", DEFAULT_SINGLE_PAIR_RATIO), gt=0)}
+    contact_ratio_harmonics(out["contact_ratio"], out["harmonics"], out["single_pair_ratio"], field=name)
+    return out
+
+
+def _resolve_stiffness(d: dict) -> dict:
+    """A copy of `d` with contact-ratio tables replaced by their [cos, sin] harmonics."""
+    from .stiffness import contact_ratio_harmonics
+    out = dict(d)
+    for k in STIFFNESS_KEYS:
+        if isinstance(out.get(k), dict):
+            t = out[k]
+            out[k] = contact_ratio_harmonics(t["contact_ratio"], t["harmonics"], t["single_pair_ratio"])
+    return out
+
+
+# Named parameters a [model] ``set`` table may assign (the continuation names, not Lambda).
+_SET_EXCLUDED = ("Lambda", "Omega", "eps")
+
+
+def _set_values(name: str, d: dict) -> dict:
+    _table(name, d)
+    out = {}
+    for k, v in d.items():
+        if k in _SET_EXCLUDED:
+            raise ConfigError(f"{name}.{k}", v, "a model parameter (Lambda is the continuation "
+                              "variable and eps is hbm.smoothing)")
+        out[k] = _number(f"{name}.{k}", v)
+    return out
+
+
+def _apply_set(p: ModelParams, values: dict, prefix: str = "model.set") -> ModelParams:
+    """Assign named parameters (kappa, b1, phase, W12, damping_scale, ...) of the flat vector."""
+    if not values:
+        return p
+    from .model import ParameterLayout, Shape
+    layout = ParameterLayout(Shape.of(p, smooth=False))
+    P = layout.pack(p)
+    for k, v in values.items():
+        try:
+            base, d = layout.path(k, P)
+        except ConfigError as err:
+            raise ConfigError(f"{prefix}.{k}", v, err.valid) from None
+        P = base + v * d
+    try:
+        return layout.unpack(P, p)
+    except ConfigError as err:
+        raise ConfigError(prefix, values, f"a physical model ({err})") from None
 
 
 def _explicit_params(c: dict, prefix: str) -> ModelParams:
@@ -319,6 +408,7 @@ def _explicit_params(c: dict, prefix: str) -> ModelParams:
     for key in ("mesh2_stiffness", "force2_harmonics"):
         if n == 1 and key in c:
             raise ConfigError(f"{prefix}.{key}", c[key], "no such key: the model has one mesh (1x1 stiffness)")
+    c = _resolve_stiffness(c)
     ks = [c.get("mesh1_stiffness", []), c.get("mesh2_stiffness", [])][: max(n, 1)]
     fh = [c.get("force1_harmonics", []), c.get("force2_harmonics", [])][: max(n, 1)]
     mapping = {k: f"{prefix}.{k}" for k in DIMENSIONLESS_KEYS}
@@ -333,6 +423,7 @@ def _explicit_params(c: dict, prefix: str) -> ModelParams:
 
 def _apply_dimensionless(p: ModelParams, d: dict) -> ModelParams:
     """Replace coefficients of a converted model by the [model.dimensionless] values."""
+    d = _resolve_stiffness(d)
     changes = {}
     for key in ("stiffness", "damping", "force", "backlash", "mesh_ratio", "mesh_phase"):
         if key in d:
@@ -618,6 +709,14 @@ class StudyConfig:
     ni: NiSection | None
     figures: FiguresSection
     path: Path | None = field(default=None, compare=False)
+    cases: tuple = ()                       # Case records (kind "cases")
+    case_specs: tuple = ()                  # the [[cases]] tables as written (for to_dict)
+    grid: dict = field(default_factory=dict)
+    bifurcation: "BifurcationSection | None" = None
+
+    @property
+    def kind(self) -> str:
+        return self.study.kind
 
     @classmethod
     def from_dict(cls, d: dict, path: Path | None = None) -> "StudyConfig":
@@ -625,7 +724,7 @@ class StudyConfig:
         _table("study.toml", d)
         _check_keys("", d, SECTIONS)
         for s in SECTIONS:
-            if s in d:
+            if s in d and s != "cases":
                 _table(s, d[s])
         if "model" not in d and "gears" not in d:
             raise ConfigError("model", None, "a [model] section (explicit coefficients or a preset) "
@@ -634,13 +733,23 @@ class StudyConfig:
             raise ConfigError("continuation", None, "a [continuation] section with start and stop")
         hbm = HbmSection.from_dict(d.get("hbm", {}))
         cont = ContinuationSection.from_dict(d["continuation"])
-        cfg = cls(study=StudySection.from_dict(d.get("study", {})),
+        study = StudySection.from_dict(d.get("study", {}))
+        study = dataclasses.replace(study, kind=_study_kind(d, study))
+        cfg = cls(study=study,
                   model=ModelSection.from_dict(d.get("model", {}), d.get("gears")),
                   hbm=hbm, continuation=cont,
                   stability=StabilitySection.from_dict(d.get("stability", {})),
                   ni=NiSection.from_dict(d["ni"], cont, hbm) if "ni" in d else None,
                   figures=FiguresSection.from_dict(d.get("figures", {})), path=path)
         cfg.validate()
+        if study.kind == "bifurcation":
+            cfg = dataclasses.replace(cfg, bifurcation=BifurcationSection.from_dict(d["bifurcation"]))
+        if study.kind == "cases":
+            from .cases import build_cases
+            specs = tuple(d.get("cases", []))
+            grid = _table("grid", d.get("grid", {}))
+            cfg = dataclasses.replace(cfg, case_specs=specs, grid=grid,
+                                      cases=build_cases(_base_dict(d), specs, grid))
         return cfg
 
     def validate(self) -> ModelParams:
@@ -671,6 +780,12 @@ class StudyConfig:
         if self.ni is not None:
             d["ni"] = self.ni.to_dict()
         d["figures"] = self.figures.to_dict()
+        if self.case_specs:
+            d["cases"] = [dict(c) for c in self.case_specs]
+        if self.grid:
+            d["grid"] = dict(self.grid)
+        if self.bifurcation is not None:
+            d["bifurcation"] = self.bifurcation.to_dict()
         return d
 
     def section_hash(self, *names) -> str:
@@ -692,6 +807,108 @@ class StudyConfig:
     @property
     def directory(self) -> Path | None:
         return None if self.path is None else self.path.parent
+
+
+def _study_kind(d: dict, study: StudySection) -> str:
+    """The kind written in [study], or the one the sections imply; they must agree."""
+    implied = "cases" if ("cases" in d or "grid" in d) else ("bifurcation" if "bifurcation" in d else "single")
+    kind = study.kind if "kind" in d.get("study", {}) else implied
+    if kind == "cases" and not ("cases" in d or "grid" in d):
+        raise ConfigError("cases", None, 'a [[cases]] list or a [grid] table (study.kind = "cases")')
+    if kind == "bifurcation" and "bifurcation" not in d:
+        raise ConfigError("bifurcation", None, 'a [bifurcation] section (study.kind = "bifurcation")')
+    if kind != "cases" and ("cases" in d or "grid" in d):
+        raise ConfigError("study.kind", kind, '"cases" when the study has [[cases]] or [grid]')
+    if kind != "bifurcation" and "bifurcation" in d:
+        raise ConfigError("study.kind", kind, '"bifurcation" when the study has a [bifurcation] section')
+    return kind
+
+
+def _base_dict(d: dict) -> dict:
+    """The study without its case list: what every case patches."""
+    out = {k: v for k, v in d.items() if k not in ("cases", "grid", "bifurcation")}
+    if "study" in out:          # each case is a single study
+        out["study"] = {k: v for k, v in out["study"].items() if k != "kind"}
+    return out
+
+
+@dataclass(frozen=True)
+class BifurcationSection:
+    """[bifurcation]: a Poincare-section sweep in Lambda by NI (the paper's Fig. 12)."""
+
+    start: float
+    stop: float
+    step: float = 0.002
+    direction: str = "down"
+    start_from: str = "hbm_upper"     # "hbm_upper": the largest-p1 HBM solution; "rest": static state
+    chunks: int = 1
+    transient_periods: int = 400
+    points: int = 64
+    max_period: int = 24
+    period_tol: float = 1e-5
+    rtol: float = 1e-9
+    atol: float = 1e-11
+    panels: tuple = ()
+
+    KEYS = ("start", "stop", "step", "direction", "start_from", "chunks", "transient_periods", "points",
+            "max_period", "period_tol", "rtol", "atol", "panels")
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "BifurcationSection":
+        _table("bifurcation", d)
+        _check_keys("bifurcation", d, cls.KEYS)
+        for k in ("start", "stop"):
+            if k not in d:
+                raise ConfigError(f"bifurcation.{k}", None, "a Lambda > 0 (the range is required)")
+        start = _number("bifurcation.start", d["start"], gt=0)
+        stop = _number("bifurcation.stop", d["stop"], gt=start)
+        step = _number("bifurcation.step", d.get("step", cls.step), gt=0)
+        n = int(round((stop - start) / step)) + 1
+        if n > 20000:
+            raise ConfigError("bifurcation.step", step, f">= (stop - start) / 20000 = {(stop - start) / 2e4:g}")
+        points = _integer("bifurcation.points", d.get("points", cls.points), ge=2, le=4096)
+        out = cls(start=start, stop=stop, step=step,
+                  direction=_string("bifurcation.direction", d.get("direction", cls.direction), ("up", "down")),
+                  start_from=_string("bifurcation.start_from", d.get("start_from", cls.start_from),
+                                     ("hbm_upper", "rest")),
+                  chunks=_integer("bifurcation.chunks", d.get("chunks", 1), ge=1, le=max(1, n // 2)),
+                  transient_periods=_integer("bifurcation.transient_periods",
+                                             d.get("transient_periods", cls.transient_periods), ge=0),
+                  points=points,
+                  max_period=_integer("bifurcation.max_period", d.get("max_period", cls.max_period),
+                                      ge=1, le=points // 2),
+                  period_tol=_number("bifurcation.period_tol", d.get("period_tol", cls.period_tol), gt=0, lt=1),
+                  rtol=_number("bifurcation.rtol", d.get("rtol", cls.rtol), gt=0),
+                  atol=_number("bifurcation.atol", d.get("atol", cls.atol), gt=0),
+                  panels=_panels(d.get("panels", []), start, stop))
+        if out.rtol > 1e-3:
+            raise ConfigError("bifurcation.rtol", out.rtol, "a number in (0, 1e-3]")
+        if out.chunks > 1 and out.start_from != "hbm_upper":
+            raise ConfigError("bifurcation.chunks", out.chunks,
+                              '1 unless start_from = "hbm_upper" (each chunk needs its own start state)')
+        return out
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["panels"] = [list(p) for p in self.panels]
+        return d
+
+    def grid(self) -> np.ndarray:
+        n = max(int(round((self.stop - self.start) / self.step)), 1)
+        return np.round(np.linspace(self.start, self.stop, n + 1), 12)
+
+
+def _panels(v, start, stop) -> tuple:
+    if not isinstance(v, list) or not all(isinstance(x, list) and len(x) == 2 for x in v):
+        raise ConfigError("bifurcation.panels", v, "a list of [Lambda_min, Lambda_max] pairs")
+    out = []
+    for lo, hi in v:
+        lo = _number("bifurcation.panels", lo, ge=start)
+        hi = _number("bifurcation.panels", hi, gt=lo)
+        if hi > stop:
+            raise ConfigError("bifurcation.panels", hi, f"<= bifurcation.stop = {stop:g}")
+        out.append((lo, hi))
+    return tuple(out)
 
 
 def model_summary(p: ModelParams) -> dict:

@@ -306,3 +306,156 @@ def figure_bytes(fig: Figure, format: str = "png", dpi: int = 150) -> bytes:
         meta = {"Date": None, "Creator": None}
     fig.savefig(buf, format=format, dpi=dpi, metadata=meta)
     return buf.getvalue()
+
+
+# --- several cases in one figure (Figs. 6-11) ---------------------------------------------------------
+CASE_COLORS = ("k", "tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown",
+               "tab:pink", "tab:olive", "tab:cyan")
+# Where the contact regime of a branch differs from "no_impact": small markers on the curve.
+CONTACT_STYLE = {"single_sided": {"marker": "|", "label": "tooth separation (SSI)"},
+                 "double_sided": {"marker": "o", "label": "back-side contact (DSI)"}}
+
+
+def plot_contact(branch, y: str, x: str = "Lambda", ax=None, color: str = "k", labels: bool = True,
+                 column: str = "contact", max_markers: int = 60):
+    """Mark the branch points whose contact regime is single- or double-sided impact.
+
+    Single-sided impacts get small ticks, double-sided ones small open circles, both thinned to
+    at most `max_markers` per regime so that the curve stays visible.
+    """
+    ax = _axes(ax)
+    cols = columns(branch)
+    if not cols or column not in cols or y not in cols:
+        return ax
+    regime = np.asarray(cols[column]).astype(str)
+    xv, yv = np.asarray(cols[x], float), np.asarray(cols[y], float)
+    for name, st in CONTACT_STYLE.items():
+        idx = np.flatnonzero(regime == name)
+        if idx.size == 0:
+            continue
+        if idx.size > max_markers:
+            idx = idx[:: int(np.ceil(idx.size / max_markers))]
+        ax.plot(xv[idx], yv[idx], linestyle="none", marker=st["marker"], markersize=3.0 if name ==
+                "single_sided" else 2.6, markerfacecolor="none", markeredgecolor=color, markeredgewidth=0.6,
+                alpha=0.7, label=st["label"] if labels else None, zorder=4)
+    return ax
+
+
+def _case_legend(fig, axes, families, contact_shown: set):
+    from matplotlib.lines import Line2D
+    handles = [Line2D([], [], color=CASE_COLORS[k % len(CASE_COLORS)], **{k2: v for k2, v in STABLE_STYLE.items()
+                                                                          if k2 != "color"}, label=f["label"])
+               for k, f in enumerate(families)]
+    handles += [Line2D([], [], color="0.4", linewidth=2.0, label="stable"),
+                Line2D([], [], color="0.4", linewidth=0.8, linestyle=(0, (4, 2)), label="unstable")]
+    for name in ("single_sided", "double_sided"):
+        if name in contact_shown:
+            st = CONTACT_STYLE[name]
+            handles.append(Line2D([], [], linestyle="none", marker=st["marker"], markerfacecolor="none",
+                                  markeredgecolor="0.3", label=st["label"]))
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(4, len(handles)), fontsize=7, frameon=False)
+
+
+def figure_cases(ys, families, parameter: str = "Lambda", rms_harmonics: int = 3, xlim=None,
+                 ylim0: bool = True, title: str = "", max_markers: int | None = 80,
+                 contact: bool = True) -> Figure:
+    """Panels (a), (b), ... for the columns `ys`, one curve family per case.
+
+    families : list of {"label", "branch", "special", "sweeps"} (branch.csv columns etc.)
+    Every case has its own colour; stable thick solid, unstable thin dashed, as in the paper.
+    """
+    fig, axes = _figure(len(ys))
+    shown: set = set()
+    for ax, y in zip(axes, ys):
+        for k, fam in enumerate(families):
+            color = CASE_COLORS[k % len(CASE_COLORS)]
+            br = fam.get("branch")
+            if br is not None:
+                plot_branch(br, y, x=parameter, ax=ax, labels=False, color=color)
+                if contact:
+                    plot_contact(br, y, x=parameter, ax=ax, color=color, labels=False)
+                    shown |= set(np.asarray(br.get("contact", [])).astype(str).tolist())
+            for sw in fam.get("sweeps") or ():
+                direction, data = sw
+                plot_sweep(data, y, ax=ax, direction=direction, labels=False, max_markers=max_markers)
+        ax.set_xlabel(axis_label(parameter))
+        ax.set_ylabel(axis_label(y))
+    _finish(fig, axes, xlim, ylim0)
+    _case_legend(fig, axes, families, shown if contact else set())
+    if title:
+        fig.suptitle(title, fontsize=9)
+    return fig
+
+
+def case_figures(kinds, families, n_mesh: int = 2, parameter: str = "Lambda", rms_harmonics: int = 3,
+                 harmonics: int = 3, xlim=None, title: str = "", max_markers: int | None = 80) -> dict:
+    """The figures of a multi-case study, {figure id: Figure}; ids as in the [figures] section."""
+    kw = dict(parameter=parameter, rms_harmonics=rms_harmonics, xlim=xlim, title=title, max_markers=max_markers)
+    out = {}
+    if "rms" in kinds:
+        out["rms"] = figure_cases([f"p{i + 1}_rms" for i in range(n_mesh)], families, **kw)
+    if "mean" in kinds:
+        out["mean"] = figure_cases([f"p{i + 1}_mean" for i in range(n_mesh)], families, ylim0=False, **kw)
+    if "harmonics" in kinds:
+        for m in range(1, n_mesh + 1):
+            out[f"harmonics_p{m}"] = figure_cases([f"p{m}_A{r + 1}" for r in range(min(3, harmonics))],
+                                                  families, **kw)
+    return out
+
+
+# --- bifurcation diagrams (Fig. 12) ------------------------------------------------------------------
+def period_label(period: int) -> str:
+    return "C" if period == 0 else f"{period}T"
+
+
+def plot_bifurcation(periods, points, ax=None, y: str = "p1", xlim=None, labels: bool = True,
+                     markersize: float = 0.6):
+    """Poincare points against Lambda as dots, with the period of each band written above it.
+
+    periods : columns of bifurcation.csv (Lambda, period); points : columns of poincare.csv
+    (Lambda, k, p1, p2, ...). Bands of equal period are labelled ``1T``, ``2T``, ... ``C`` (not
+    periodic within max_period), as the paper labels Fig. 12.
+    """
+    ax = _axes(ax)
+    lam_p = np.asarray(points["Lambda"], float)
+    yv = np.asarray(points[y], float)
+    sel = np.ones(lam_p.size, bool) if xlim is None else (lam_p >= xlim[0] - 1e-12) & (lam_p <= xlim[1] + 1e-12)
+    ax.plot(lam_p[sel], yv[sel], linestyle="none", marker=".", markersize=markersize, color="k", rasterized=True)
+    lam, per = np.asarray(periods["Lambda"], float), np.asarray(periods["period"], float).astype(int)
+    order = np.argsort(lam)
+    lam, per = lam[order], per[order]
+    if xlim is not None:
+        keep = (lam >= xlim[0] - 1e-12) & (lam <= xlim[1] + 1e-12)
+        lam, per = lam[keep], per[keep]
+    if labels and lam.size:
+        top = ax.get_ylim()[1] if yv[sel].size == 0 else float(np.max(yv[sel]))
+        bottom = float(np.min(yv[sel])) if yv[sel].size else 0.0
+        span = max(top - bottom, 1e-9)
+        cut = np.flatnonzero(per[1:] != per[:-1]) + 1
+        edges = np.concatenate([[0], cut, [lam.size]])
+        width = (lam[-1] - lam[0]) if lam.size > 1 else 1.0
+        for a, b in zip(edges[:-1], edges[1:]):
+            if (lam[b - 1] - lam[a]) < 0.012 * width and per[a] != 0:
+                continue                      # bands too narrow to label legibly
+            if per[a] == 0:
+                ax.axvspan(lam[a], lam[b - 1], color="0.85", zorder=0, linewidth=0)
+            ax.text(0.5 * (lam[a] + lam[b - 1]), top + 0.04 * span, period_label(int(per[a])),
+                    ha="center", va="bottom", fontsize=6)
+        ax.set_ylim(bottom - 0.05 * span, top + 0.14 * span)
+    ax.set_xlabel(axis_label("Lambda"))
+    ax.set_ylabel(rf"$p_{y[1]}(kT)$" if re.fullmatch(r"p\d", y) else y)
+    return ax
+
+
+def figure_bifurcation(periods, points, panels=(), y: str = "p1", title: str = "") -> Figure:
+    """Fig. 12: one panel per Lambda range in `panels` (default: the whole range)."""
+    lam = np.asarray(periods["Lambda"], float)
+    panels = list(panels) or [(float(lam.min()), float(lam.max()))]
+    fig, axes = _figure(len(panels), width=6.5, height=2.8)
+    for ax, (lo, hi) in zip(axes, panels):
+        plot_bifurcation(periods, points, ax=ax, y=y, xlim=(lo, hi))
+        ax.set_xlim(lo, hi)
+    _finish(fig, axes, None, ylim0=False)
+    if title:
+        fig.suptitle(title, fontsize=9)
+    return fig

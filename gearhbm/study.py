@@ -195,7 +195,8 @@ def _special_header(parameter: str, n_mesh: int) -> list[str]:
         ["multiplier_re", "multiplier_im", "index", "located"]
 
 
-def _run_hbm(cfg: StudyConfig, directory: Path, show: bool):
+def _run_hbm(cfg: StudyConfig, directory: Path, show: bool, sub: str = RESULTS):
+    """The HBM branch into directory/sub (results/ for a study, results/case_X/ for a case)."""
     from .continuation import ContinuationInterrupted, continuation
     from .hbm import HarmonicBalance
     c = cfg.continuation
@@ -215,7 +216,7 @@ def _run_hbm(cfg: StudyConfig, directory: Path, show: bool):
         branch, outcome = stop.branch, "interrupted"
     finally:
         bar.close()
-    res = directory / RESULTS
+    res = directory / sub
     branch.save(res / "branch")
     write_csv(res / "branch.csv", branch.table(cfg.hbm.rms_harmonics))
     rows = [sp.as_row(branch.parameter, branch.n_mesh) for sp in branch.special_points]
@@ -229,14 +230,14 @@ def _run_hbm(cfg: StudyConfig, directory: Path, show: bool):
         info["unstable_points"] = int(np.sum(np.asarray(branch.stable) == 0))
     if branch.liouville_error is not None and len(branch):
         info["max_liouville_error"] = float(np.nanmax(branch.liouville_error))
-    outputs = [f"{RESULTS}/branch.csv", f"{RESULTS}/special_points.csv", f"{RESULTS}/branch.npz",
-               f"{RESULTS}/branch.json"]
+    outputs = [f"{sub}/branch.csv", f"{sub}/special_points.csv", f"{sub}/branch.npz",
+               f"{sub}/branch.json"]
     # A branch that ends early (step_too_small, max_steps, left_range) is a result of its config:
     # a rerun gives the same, so the stage is complete; info says how the branch ended.
     return info, outputs, outcome
 
 
-def _run_ni(cfg: StudyConfig, directory: Path, direction: str, show: bool):
+def _run_ni(cfg: StudyConfig, directory: Path, direction: str, show: bool, sub: str = RESULTS):
     from .integrate import sweep
     ni = cfg.ni
     model = build_model(cfg, smoothing=ni.smoothing)
@@ -248,7 +249,7 @@ def _run_ni(cfg: StudyConfig, directory: Path, direction: str, show: bool):
                     progress=_guarded(bar.sweep_callback))
     finally:
         bar.close()
-    rel = f"{RESULTS}/sweep_{direction}.csv"
+    rel = f"{sub}/sweep_{direction}.csv"
     write_csv(directory / rel, res.table())
     period = np.asarray(res.period, dtype=int)
     periods = {str(k): int(np.sum(period == k)) for k in sorted(set(period.tolist()))}
@@ -330,14 +331,15 @@ def _configured(cfg: StudyConfig) -> set:
 
 def _check_options(cfg: StudyConfig) -> None:
     """Build every options object now, so a bad value stops the run before anything is written."""
-    cfg.continuation.make_options()
-    cfg.stability.make_options()
-    if cfg.ni is not None:
-        cfg.ni.make_options()
+    for c in [cfg, *(case.config for case in cfg.cases)]:
+        c.continuation.make_options()
+        c.stability.make_options()
+        if c.ni is not None:
+            c.ni.make_options()
 
 
 def run_study(directory, only: str | None = None, force: bool = False, progress: bool = True,
-              throw: bool = False, figures: bool = True) -> dict:
+              throw: bool = False, figures: bool = True, jobs: int = 1, executor=None) -> dict:
     """Run the study in `directory` (which holds study.toml) and return its manifest.
 
     Parameters
@@ -355,6 +357,10 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
         Raise StudyError at the end if a stage failed (default: the manifest says so).
     figures : bool
         Draw the figures (when [figures] enables them); False skips the stage this time.
+    jobs : int
+        Worker processes for the cases of a multi-case or bifurcation study (1: in this process).
+    executor : gearhbm.cases.Executor, optional
+        Runs the cases instead of local processes (see gearhbm.cases); `jobs` is then ignored.
 
     Returns
     -------
@@ -370,6 +376,10 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
     """
     directory = Path(directory)
     cfg = load_study(directory)
+    if cfg.kind != "single":
+        from .cases import run_parallel_study
+        return run_parallel_study(cfg, only=only, force=force, progress=progress, throw=throw,
+                                  figures=figures, jobs=jobs, executor=executor)
     if only is not None and only not in ONLY:
         raise ConfigError("only", only, f"one of {', '.join(ONLY)} (or none: run everything)")
     if only == "ni" and cfg.ni is None:
@@ -598,8 +608,9 @@ def find_studies(root="studies") -> list[Path]:
 def stage_summary(manifest: dict) -> list[str]:
     """One line per stage for the CLI."""
     lines = []
-    for name in STAGES:
-        e = (manifest.get("stages") or {}).get(name)
+    stages = manifest.get("stages") or {}
+    for name in [s for s in STAGES if s in stages] + [s for s in stages if s not in STAGES]:
+        e = stages.get(name)
         if not e:
             continue
         line = f"  {name:8s} {e.get('status', '?'):11s} {e.get('wall_time_s', 0.0):8.1f} s"
