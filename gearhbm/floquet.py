@@ -397,7 +397,7 @@ def _build_rk4(shape: Shape, R: int, m: int, opts: FloquetOptions, slope: str) -
         # calling libm: 100 -> 63 us per call. Safe here: inputs are checked finite before the
         # call, the output after it, and C fmax already swallows NaN.
         fopts = {"jit": True, "compiler": "shell", "jit_temp_suffix": True,
-                 "jit_options": {"flags": ["-O1", "-ffinite-math-only"], "verbose": False,
+                 "jit_options": {"flags": ["-O1", "-ffinite-math-only", "-w"], "verbose": False,
                                  "directory": _jit_directory()}}
     return ca.Function("floquet_rk4", [xm, Pm], [M], ["x", "P"], ["M"], fopts)
 
