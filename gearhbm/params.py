@@ -79,6 +79,17 @@ def _pad(blocks):
     return out
 
 
+def _harmonic_blocks(name, per_mesh, value, n):
+    """(n, K, 2) array from None, an array of that shape, or one [cos, sin] list per mesh."""
+    if value is None:
+        return np.zeros((n, 0, 2))
+    if isinstance(value, np.ndarray) and value.ndim == 3:
+        return value
+    if len(value) != n:
+        raise ConfigError(f"model.{name}", value, f"one harmonic list per mesh ({n})")
+    return _pad([_harmonics("model." + per_mesh.format(i + 1), k) for i, k in enumerate(value)])
+
+
 def as_fraction(name, value, max_denominator=64) -> Fraction:
     """Mesh ratio n = Z2/Z3 as a reduced fraction ("3/2", 1.5, 2, [3, 2])."""
     try:
@@ -133,20 +144,8 @@ class ModelParams:
         C = _matrix("model.damping", self.damping, n)
         f = _vector("model.force", self.force, n)
         b = _vector("model.backlash", self.backlash, n, positive=True)
-        ks = self.mesh_stiffness
-        if ks is None:
-            ks = np.zeros((n, 0, 2))
-        elif not (isinstance(ks, np.ndarray) and ks.ndim == 3):
-            if len(ks) != n:
-                raise ConfigError("model.mesh_stiffness", ks, f"one harmonic list per mesh ({n})")
-            ks = _pad([_harmonics(f"model.mesh{i + 1}_stiffness", k) for i, k in enumerate(ks)])
-        fh = self.force_harmonics
-        if fh is None:
-            fh = np.zeros((n, 0, 2))
-        elif not (isinstance(fh, np.ndarray) and fh.ndim == 3):
-            if len(fh) != n:
-                raise ConfigError("model.force_harmonics", fh, f"one harmonic list per mesh ({n})")
-            fh = _pad([_harmonics(f"model.force{i + 1}_harmonics", k) for i, k in enumerate(fh)])
+        ks = _harmonic_blocks("mesh_stiffness", "mesh{}_stiffness", self.mesh_stiffness, n)
+        fh = _harmonic_blocks("force_harmonics", "force{}_harmonics", self.force_harmonics, n)
         if ks.shape[0] != n or fh.shape[0] != n:
             raise ConfigError("model.mesh_stiffness", ks.tolist(), f"one harmonic list per mesh ({n})")
         if np.any(np.diag(W) <= 0):
