@@ -323,10 +323,11 @@ def run_parallel_study(cfg, only=None, force=False, progress=True, throw=False, 
     old = S._read_manifest(directory)
     old_stages = old.get("stages") if isinstance(old.get("stages"), dict) else {}
     if cfg.kind == "cases":
-        tasks = case_tasks(cfg, directory)
+        phases = [case_tasks(cfg, directory)]
     else:
-        from .bifurcation import bifurcation_tasks
-        tasks = bifurcation_tasks(cfg, directory)
+        from .bifurcation import bifurcation_phases
+        phases = bifurcation_phases(cfg, directory)     # the start branch, then the chunks
+    tasks = [t for phase in phases for t in phase]
     names = {t.stage for t in tasks} | {"figures"}
     for name, entry in old_stages.items():
         if name not in names:
@@ -351,8 +352,10 @@ def run_parallel_study(cfg, only=None, force=False, progress=True, throw=False, 
     own = executor is None
     ex = make_executor(jobs) if own else executor
     try:
-        if only != "figures":
-            failed += run_tasks(tasks, directory, stages, old_stages, save, ex, force, progress)
+        for phase in (phases if only != "figures" else []):
+            if failed and cfg.kind == "bifurcation":
+                break                          # the chunks need the start branch
+            failed += run_tasks(phase, directory, stages, old_stages, save, ex, force, progress)
         if figures and cfg.figures.enabled:
             failed += _figures_stage(cfg, directory, tasks, stages, old_stages, save, force, progress)
     except KeyboardInterrupt:

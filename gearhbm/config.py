@@ -41,7 +41,7 @@ DIMENSIONLESS_KEYS = ("stiffness", "damping", "force", "backlash", "mesh1_stiffn
                       "force2_harmonics")
 GEAR_KEYS = tuple(f.name for f in dataclasses.fields(GearData))
 FIGURE_KINDS = ("rms", "mean", "harmonics")
-FIGURE_IDS = ("rms", "mean", "harmonics_p1", "harmonics_p2")
+FIGURE_IDS = ("rms", "mean", "harmonics_p1", "harmonics_p2", "bifurcation")
 FIGURE_FORMATS = ("png", "pdf", "svg")
 SWEEPS = ("up", "down", "both")
 
