@@ -353,7 +353,9 @@ def _case_legend(fig, axes, families, contact_shown: set):
             st = CONTACT_STYLE[name]
             handles.append(Line2D([], [], linestyle="none", marker=st["marker"], markerfacecolor="none",
                                   markeredgecolor="0.3", label=st["label"]))
-    fig.legend(handles=handles, loc="outside lower center", ncol=min(4, len(handles)), fontsize=7, frameon=False)
+    wide = max(len(h.get_label()) for h in handles) > 22      # long case labels: fewer columns
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(3 if wide else 4, len(handles)), fontsize=7,
+               frameon=False)
 
 
 def figure_cases(ys, families, parameter: str = "Lambda", rms_harmonics: int = 3, xlim=None,

@@ -339,3 +339,11 @@ def test_mesh_ratio_branch_matches_ni_where_teeth_separate(ratio, R):
         assert ni["period"] == 1
         np.testing.assert_allclose(rms[i], ni["rms"], rtol=0, atol=1e-3)
         np.testing.assert_allclose(br.mean()[i], ni["mean"], rtol=0, atol=1e-3)
+
+
+def test_new_keys_are_documented():
+    from gearhbm import config as c
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "study_file.md").read_text()
+    keys = c.BifurcationSection.KEYS + c.STIFFNESS_TABLE_KEYS + ("set", "kind", "name", "label", "--jobs")
+    assert not [k for k in keys if f"`{k}`" not in doc and k != "--jobs"]
+    assert "--jobs" in doc
