@@ -348,6 +348,14 @@ def _case_legend(fig, axes, families, contact_shown: set):
                for k, f in enumerate(families)]
     handles += [Line2D([], [], color="0.4", linewidth=2.0, label="stable"),
                 Line2D([], [], color="0.4", linewidth=0.8, linestyle=(0, (4, 2)), label="unstable")]
+    directions = {sw[0] for f in families for sw in (f.get("sweeps") or ())}
+    for d in ("up", "down"):
+        if d in directions:
+            st = NI_STYLE[d]
+            handles.append(Line2D([], [], linestyle="none", marker=st["marker"], markerfacecolor="none",
+                                  markeredgecolor=NI_COLOR[d], label=st["label"]))
+    if directions:
+        handles.append(Line2D([], [], linestyle="none", marker="x", color="tab:orange", label="NI, not period-1"))
     for name in ("single_sided", "double_sided"):
         if name in contact_shown:
             st = CONTACT_STYLE[name]
