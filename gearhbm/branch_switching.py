@@ -382,3 +382,78 @@ def switch_at_branch_point(hb, branch: Branch, point: SpecialPoint, *, bounds, b
     _drop_start_artifacts(br, float(point.param))
     br.meta["switch"] = {"kind": "branch_point", "param": float(point.param), "singular_values": s.tolist()}
     return br
+
+
+# --- the whole cascade ------------------------------------------------------------------------
+def reconnections(branch: Branch, rel: float = 0.05, skip: int = 3) -> list[float]:
+    """Parameter values where a period-2m branch comes back to a period-m motion.
+
+    Local minima of the largest subharmonic amplitude below rel times its maximum, away from
+    the switching point (start_index +- skip rows): there the branch meets a period-m branch
+    at another period doubling, whose own switch would only retrace it.
+    """
+    s = np.array([sh.subharmonic_norm(x, branch.n_mesh, 2) for x in np.asarray(branch.x)])
+    k0 = int(branch.meta.get("start_index", 0))
+    top = float(s.max(initial=0.0))
+    out = []
+    for i in range(1, len(s) - 1):
+        if abs(i - k0) > skip and s[i] <= s[i - 1] and s[i] <= s[i + 1] and s[i] < rel * top:
+            out.append(float(branch.param[i]))
+    return out
+
+
+def subharmonic_branches(model, period1_branch: Branch, *, harmonics: int = 18, time_points: int = 1024,
+                         depth: int = 1, bounds=None, options=None, stability=None, both: bool = True,
+                         check_floquet: bool = True, progress=None) -> list[Branch]:
+    """Period-2, 4, ... branches born at the period doublings of a branch, to a given depth.
+
+    Parameters
+    ----------
+    period1_branch : a continued branch with located period_doubling special points (any m).
+    harmonics, time_points : R, Q of the first doubled level (period 2m); every further level
+        doubles both, so that the highest frequency and the samples per excitation period stay.
+    depth : 1 = only the period-2m branches; 2 = also the 4m branches born at their doublings...
+    bounds : (lo, hi) parameter range (default: the range of period1_branch).
+    stability : FloquetOptions (default FloquetOptions(): without Floquet no doubling is found
+        on the new branches, so depth > 1 needs it).
+    progress : callable(message) called before each switch.
+
+    Returns the branches in the order computed; each carries meta["switch"] (where, how it
+    started, the Floquet cross-check) and meta["level"]. A doubling where an already computed
+    branch of the same period reconnects is skipped (it would retrace that branch).
+    """
+    from .floquet import FloquetOptions
+    if isinstance(depth, bool) or not isinstance(depth, (int, np.integer)) or not 1 <= depth <= 6:
+        raise ConfigError("subharmonic.depth", depth, "an integer in [1, 6]")
+    stability = FloquetOptions() if stability is None else stability
+    if bounds is None:
+        bounds = (float(np.min(period1_branch.param)), float(np.max(period1_branch.param)))
+    out: list[Branch] = []
+    done: list[tuple[int, float]] = []        # (period, param) of the switches made
+    frontier = [period1_branch]
+    for level in range(1, depth + 1):
+        R, Q = harmonics * 2 ** (level - 1), time_points * 2 ** (level - 1)
+        new = []
+        for parent in frontier:
+            for sp in parent.special_points:
+                if sp.kind != "period_doubling" or not sp.located:
+                    continue
+                m2 = 2 * parent.period_multiple
+                # both halves of a joined period-2m branch carry the same doubling (T-shifts)
+                if any(m == m2 and abs(p - sp.param) <= 1e-6 * max(1.0, abs(p)) for m, p in done):
+                    continue
+                if any(br.period_multiple == m2 and any(abs(r - sp.param) < 5e-3 for r in reconnections(br))
+                       for br in out + new):
+                    continue
+                if progress is not None:
+                    progress(f"period {m2} from the doubling at {parent.parameter} = {sp.param:.5g}")
+                br, _ = switch_at_period_doubling(model, sp, harmonics=R, time_points=Q, bounds=bounds,
+                                                  period_multiple=parent.period_multiple,
+                                                  parameter=parent.parameter, both=both, options=options,
+                                                  stability=stability, check_floquet=check_floquet)
+                br.meta["level"] = level
+                done.append((m2, sp.param))
+                new.append(br)
+        out += new
+        frontier = new
+    return out

@@ -1,0 +1,149 @@
+"""Period-2 (and period-4) branches inside the unstable band of the Fig. 2 study.
+
+Reads the stored period-1 branch (results/branch.npz/json) and NI sweeps of this study, switches
+onto the doubled-period branches at every located period doubling (branch_switching), compares
+every NI point of period 2 with the period-2 HB solution at the same Lambda, and writes
+
+    results/period2_branches.csv        one row per branch point (subharmonic.branch_table columns)
+    results/period2_special_points.csv  the special points of those branches (their doublings)
+    results/period2_vs_ni.csv           NI period-2 points against HB (rms over the orders of Lambda/2)
+    results/period2_summary.json        switch points, Floquet cross-checks, R, Q, wall times
+    figures/fig02_period2.png           the overlay
+
+Run:  python studies/fig02_frequency_response/period2.py [--depth 2] [--harmonics 18]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from gearhbm import branch_switching as bs
+from gearhbm import subharmonic as sh
+from gearhbm.config import build_model, load_study
+from gearhbm.floquet import Floquet, FloquetOptions
+from gearhbm.hbm import HarmonicBalance
+from gearhbm.io import atomic_write_bytes, read_csv, write_csv, write_json, write_rows_csv
+from gearhbm.plotting import figure_bytes
+from gearhbm.results import Branch
+from gearhbm.subharmonic_plots import figure_subharmonic
+
+HERE = Path(__file__).resolve().parent
+
+
+def concat_tables(tables: list[dict]) -> dict:
+    keys = list(dict.fromkeys(k for t in tables for k in t))       # union, first-seen order
+    n = [len(next(iter(t.values()))) for t in tables]
+    return {k: np.concatenate([np.asarray(t[k]) if k in t else np.full(ni, np.nan)
+                               for t, ni in zip(tables, n)]) for k in keys}
+
+
+def compare_with_ni(model, branches, sweeps, harmonics, time_points, rms_harmonics=3):
+    """Rows: every NI point of period m with the HB solution of period m nearest to it."""
+    rows = []
+    solvers: dict = {}
+    for direction, sw in sweeps.items():
+        lam, per = np.asarray(sw["Lambda"], float), np.asarray(sw["period"], int)
+        for j in np.flatnonzero(per >= 2):
+            m, L = int(per[j]), float(lam[j])
+            cands = [b for b in branches if b.period_multiple == m]
+            best = None
+            for bid, b in enumerate(branches):
+                if b.period_multiple != m:
+                    continue
+                ni_rms = np.array([sw["p1_rms"][j], sw["p2_rms"][j]], float)
+                for i in np.argsort(np.abs(b.param - L))[:6]:    # nearest rows (any fold sheet)
+                    if abs(b.param[i] - L) > 0.05:
+                        continue
+                    key = (b.harmonics, m)
+                    if key not in solvers:
+                        solvers[key] = (HarmonicBalance(model, b.harmonics, time_points * m // 2, period_multiple=m),
+                                        Floquet(model, b.harmonics, period_multiple=m))
+                    hb, fl = solvers[key]
+                    sol = hb.solve(L, x0=b.x[i], raise_on_failure=False)
+                    if not sol.success or sh.subharmonic_norm(sol.x, 2, m) < 1e-4:
+                        continue
+                    rms = sh.period_rms(sol.x, 2, m, rms_harmonics)
+                    err = float(np.max(np.abs(rms / ni_rms - 1)))
+                    if best is None or err < best["rel_err_max"]:
+                        fr = fl.analyse(sol.x, sol.P)
+                        best = {"sweep": direction, "Lambda": L, "period": m, "branch": bid,
+                                "harmonics": b.harmonics, "ni_p1_rms": ni_rms[0], "ni_p2_rms": ni_rms[1],
+                                "hb_p1_rms": rms[0], "hb_p2_rms": rms[1], "rel_err_max": err,
+                                "hb_stable": int(fr.stable), "hb_mu_abs_max": fr.mu_abs_max}
+            if cands:
+                rows.append(best or {"sweep": direction, "Lambda": L, "period": m, "branch": -1,
+                                     "harmonics": -1, "ni_p1_rms": sw["p1_rms"][j], "ni_p2_rms": sw["p2_rms"][j],
+                                     "hb_p1_rms": np.nan, "hb_p2_rms": np.nan, "rel_err_max": np.nan,
+                                     "hb_stable": -1, "hb_mu_abs_max": np.nan})
+    return rows
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--study", default=str(HERE), help="study folder (default: this one)")
+    ap.add_argument("--harmonics", type=int, default=18, help="R of the period-2 HB (orders of Lambda/2)")
+    ap.add_argument("--time-points", type=int, default=1024, help="Q of the period-2 HB (even)")
+    ap.add_argument("--depth", type=int, default=2, help="1: period 2 only; 2: also period 4; ...")
+    ap.add_argument("--lo", type=float, default=1.6)
+    ap.add_argument("--hi", type=float, default=2.2)
+    a = ap.parse_args(argv)
+    study = Path(a.study)
+    t0 = time.perf_counter()
+    model = build_model(load_study(study))
+    p1 = Branch.load(study / "results" / "branch")
+    sweeps = {d: read_csv(study / "results" / f"sweep_{d}.csv") for d in ("up", "down")
+              if (study / "results" / f"sweep_{d}.csv").is_file()}
+    branches = bs.subharmonic_branches(model, p1, harmonics=a.harmonics, time_points=a.time_points,
+                                       depth=a.depth, bounds=(a.lo, a.hi), stability=FloquetOptions(),
+                                       progress=lambda msg: print(msg, flush=True))
+    t_branches = time.perf_counter() - t0
+    res = study / "results"
+    tables = [sh.branch_table(b, branch_id=i, orders=6 * b.period_multiple) for i, b in enumerate(branches)]
+    write_csv(res / "period2_branches.csv", concat_tables(tables))
+    sps = []
+    for i, b in enumerate(branches):
+        for s in b.special_points:
+            row = {"branch": i, "period": b.period_multiple, **s.as_row(b.parameter, b.n_mesh)}
+            row["p1_rms"], row["p2_rms"] = sh.period_rms(s.x, b.n_mesh, b.period_multiple)
+            sps.append(row)
+    write_rows_csv(res / "period2_special_points.csv", sps)
+    t1 = time.perf_counter()
+    ni_rows = compare_with_ni(model, branches, sweeps, a.harmonics, a.time_points)
+    write_rows_csv(res / "period2_vs_ni.csv", ni_rows)
+    p2 = [r for r in ni_rows if r["period"] == 2]
+    matched = [r for r in ni_rows if r["branch"] >= 0]
+    summary = {
+        "harmonics_period2": a.harmonics, "time_points_period2": a.time_points, "depth": a.depth,
+        "bounds": [a.lo, a.hi],
+        "branches": [{"branch": i, "period": b.period_multiple, "harmonics": b.harmonics,
+                      "points": len(b), "status": b.status, "message": b.message,
+                      "Lambda_range": [float(b.param.min()), float(b.param.max())],
+                      "switch": b.meta.get("switch"),
+                      "special_points": [(s.kind, s.param) for s in b.special_points],
+                      "wall_time_s": b.meta.get("wall_time")} for i, b in enumerate(branches)],
+        "ni_period2_points": len(p2),
+        "ni_points_matched": len(matched),
+        "ni_max_rel_err_by_period": {str(m): max((r["rel_err_max"] for r in matched if r["period"] == m), default=None)
+                                     for m in sorted({r["period"] for r in matched})},
+        "ni_matched_all_on_stable_hb": all(r["hb_stable"] == 1 for r in matched),
+        # NI points labelled period m with no period-m HB solution at that Lambda, e.g. the slowly
+        # decaying period-doubling transient of the stable period-1 motion just outside the band
+        "ni_unmatched": [(r["sweep"], r["Lambda"], r["period"], r["ni_p1_rms"]) for r in ni_rows if r["branch"] < 0],
+        "wall_time_branches_s": t_branches, "wall_time_ni_compare_s": time.perf_counter() - t1,
+    }
+    write_json(res / "period2_summary.json", summary)
+    special = read_csv(res / "special_points.csv") if (res / "special_points.csv").is_file() else None
+    fig = figure_subharmonic(p1, branches, sweeps=list(sweeps.values()), xlim=(a.lo, a.hi), special=special)
+    atomic_write_bytes(study / "figures" / "fig02_period2.png", figure_bytes(fig, "png", 150))
+    print(json.dumps({k: v for k, v in summary.items() if k != "branches"}, indent=1, default=str))
+    for b in summary["branches"]:
+        print(b["period"], b["points"], b["status"], b["Lambda_range"], b["switch"]["param"],
+              b["switch"]["floquet_cosine"], b["special_points"], f"{b['wall_time_s']:.1f}s")
+
+
+if __name__ == "__main__":
+    main()
