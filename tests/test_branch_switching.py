@@ -175,3 +175,43 @@ def test_errors(mathieu):
         from gearhbm.results import SpecialPoint
         bs.switch_at_period_doubling(mathieu, SpecialPoint("fold", 0, 2.0, X1, np.zeros(1)),
                                      harmonics=4, time_points=64, bounds=(1.9, 2.1))
+
+
+def test_subharmonic_branches_and_overlay(mathieu, period1):
+    brs = bs.subharmonic_branches(mathieu, period1, harmonics=8, time_points=128, depth=1,
+                                  options=ContinuationOptions(max_steps=150))
+    assert [b.period_multiple for b in brs] == [2, 2]
+    assert sorted(b.meta["switch"]["param"] for b in brs) == pytest.approx(
+        sorted(bs.locate_doubling(mathieu, X1, L, harmonics=8, time_points=128).param for L in edges()), abs=1e-8)
+    from gearhbm.subharmonic_plots import figure_subharmonic
+    from gearhbm.plotting import figure_bytes
+    fig = figure_subharmonic(period1, brs, ys=("p1_rms",), xlim=(1.7, 2.3))
+    assert figure_bytes(fig, "png", 50)[:4] == b"\x89PNG"
+    with pytest.raises(ConfigError, match="subharmonic.depth"):
+        bs.subharmonic_branches(mathieu, period1, depth=0)
+
+
+def test_fig02_period2_branches_from_both_ends():
+    # The acceptance on the paper case (about 6 s): a period-2 branch at each end of
+    # the band, NI period-2 points on stable period-2 HB (R = 18 orders of Lambda/2) to 0.5 %,
+    # and the period-2 branch's own doubling located and typed.
+    import gearhbm
+    model = GearTrainModel(gearhbm.load_parameter_set("al-shyyab-kahraman-2005"))
+    hb = HarmonicBalance(model, 3, 512)
+    p1 = continuation(hb, "Lambda", 2.2, 1.6, stability=FloquetOptions())   # static start converges at 2.2
+    pd = sorted(s.param for s in p1.special_points if s.kind == "period_doubling")
+    assert len(pd) == 2 and abs(pd[0] - 1.736) < 2e-3 and abs(pd[1] - 2.055) < 2e-3
+    brs = bs.subharmonic_branches(model, p1, harmonics=18, time_points=1024, depth=1, bounds=(1.6, 2.2),
+                                  both=False)
+    assert sorted(round(b.meta["switch"]["param"], 2) for b in brs) == [1.74, 2.05]
+    upper = max(brs, key=lambda b: b.meta["switch"]["param"])
+    pd2 = [s for s in upper.special_points if s.kind == "period_doubling"]
+    assert len(pd2) == 1 and abs(pd2[0].param - 1.885) < 2e-3 and pd2[0].multiplier.real < -0.99
+    hb2 = HarmonicBalance(model, 18, 1024, period_multiple=2)
+    for Lam in (1.9, 1.95, 2.0, 2.05):
+        ss = steady_state(model, Lam)
+        assert ss["period"] == 2
+        i = int(np.argmin(np.abs(upper.param - Lam)))
+        sol = hb2.solve(Lam, x0=upper.x[i])
+        np.testing.assert_allclose(sh.period_rms(sol.x, 2, 2), ss["rms"], rtol=5e-3)
+        assert Floquet(model, 18, period_multiple=2).analyse(sol.x, sol.P).stable
