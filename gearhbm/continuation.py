@@ -364,7 +364,9 @@ class _Rows:
     def detect(self, ya, ta, Ja, yb, tb, Jb, correct, opts, ds):
         """Special points between the accepted points a and b (a = last row)."""
         out = []
-        fold = ta[-1] * tb[-1] < 0
+        # A tangent with (numerically) no lam component, e.g. the vertical start of a switched
+        # branch, flips sign by rounding: that is not a fold.
+        fold = ta[-1] * tb[-1] < 0 and min(abs(ta[-1]), abs(tb[-1])) > 1e-12
         if fold:
             out.append(self._locate("fold", ya, ta, ds, correct, opts, lambda y, J, t: t[-1]))
         if not fold and _bp_test(Ja, ta) != _bp_test(Jb, tb):

@@ -103,7 +103,9 @@ class Branch:
         return self.coefficients()[..., 0]
 
     def rms(self, n_harmonics: int = 3) -> np.ndarray:
-        return paper_rms(self.amplitudes(), n_harmonics)
+        """Paper rms over the first n_harmonics harmonics of Lambda / q, i.e. orders 1..n*m of
+        the period-m fundamental (subharmonics included: the same bins as the NI rms)."""
+        return paper_rms(self.amplitudes(), n_harmonics * self.period_multiple)
 
     def mu_abs_max(self) -> np.ndarray:
         if self.multipliers is None:
@@ -115,7 +117,7 @@ class Branch:
         N, L, R = len(self), self.n_mesh, self.harmonics
         amps, mean = self.amplitudes(), self.mean()
         cols = {"branch": np.full(N, branch_id), self.parameter: np.asarray(self.param)}
-        rms = paper_rms(amps, rms_harmonics)
+        rms = self.rms(rms_harmonics)
         for i in range(L):
             cols[f"p{i + 1}_rms"] = rms[:, i]
         for i in range(L):

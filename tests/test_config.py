@@ -86,7 +86,7 @@ def test_every_repository_study_validates(path):
 def test_repository_has_the_fig02_study():
     assert any(p.parent.name == "fig02_frequency_response" for p in STUDY_FILES)
     cfg = load_study(REPO / "studies" / "fig02_frequency_response")
-    assert (cfg.hbm.harmonics, cfg.hbm.time_points, cfg.hbm.smoothing) == (3, 256, 0.0)
+    assert (cfg.hbm.harmonics, cfg.hbm.time_points, cfg.hbm.smoothing) == (3, 512, 0.0)
     assert cfg.model.preset == "al-shyyab-kahraman-2005" and cfg.model.convention == "paper"
     assert cfg.ni is not None and cfg.ni.directions == ("up", "down")
 
