@@ -5,6 +5,7 @@
     gearhbm check DIR [DIR ...]
     gearhbm verify DIR [--rtol 1e-6]
     gearhbm list [--studies DIR]
+    gearhbm optimize DIR [--force] [--quiet]
 
 Exit codes: 0 success, 1 a stage failed or verification found differences, 2 invalid input
 (a bad study file: one line on stderr naming the field, nothing written), 130 interrupted.
@@ -183,6 +184,11 @@ def _cmd_list(args) -> int:
     return EXIT_OK
 
 
+def _cmd_optimize(args) -> int:
+    from .optimize_cli import cli_optimize
+    return cli_optimize(args.directory, force=args.force, quiet=args.quiet)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="gearhbm", description="Nonlinear dynamics of two-mesh gear trains: "
                                 "harmonic balance, continuation, Floquet stability and NI studies.")
@@ -214,6 +220,12 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--rtol", type=float, default=1e-6, help="tolerance relative to each column's scale")
     v.add_argument("--quiet", action="store_true")
     v.set_defaults(func=_cmd_verify)
+
+    o = sub.add_parser("optimize", help="run an optimization study (study.toml with [design], [objective])")
+    o.add_argument("directory")
+    o.add_argument("--force", action="store_true", help="rerun starts already recorded with this config")
+    o.add_argument("--quiet", action="store_true")
+    o.set_defaults(func=_cmd_optimize)
 
     ls = sub.add_parser("list", help="presets and the studies under ./studies")
     ls.add_argument("--studies", default="studies", help="folder holding study folders (default ./studies)")

@@ -149,3 +149,81 @@ def test_objective_errors_name_the_field():
         Objective(band=(0.5, 1.0), limits={"p3_rms": 1.0})
     with pytest.raises(ConfigError, match="nlp.hessian"):
         NlpOptions(hessian="bfgs")
+
+
+# --- optimization study folders ------------------------------------------------------------------
+TINY_OPT = """
+[study]
+name = "tiny_opt"
+
+[model]
+stiffness = [[1.0]]
+damping = [[0.1]]
+force = [5.0]
+backlash = [1.0]
+force1_harmonics = [[0.05, 0.0]]
+
+[hbm]
+harmonics = 1
+time_points = 16
+
+[continuation]
+start = 0.7
+stop = 1.3
+ds = 0.02
+ds_max = 0.02
+
+[stability]
+steps = 64
+jit = false
+
+[ni]
+sweep = "up"
+step = 0.1
+transient_periods = 60
+max_period = 2
+record_periods = 2
+samples_per_period = 32
+harmonics = 2
+
+[design]
+variables = [{ name = "C11", lower = 0.05, upper = 0.2 }]
+
+[objective]
+band = [0.8, 1.2]
+response = "p1_rms"
+
+[nlp]
+grid_points = 5
+smoothing = 0.0
+"""
+
+
+def test_optimization_study_runs_records_and_resumes(tmp_path):
+    from gearhbm.io import read_csv
+    from gearhbm.optimize_cli import run_optimization
+    (tmp_path / "study.toml").write_text(TINY_OPT)
+    m = run_optimization(tmp_path, progress=False)
+    tried = read_csv(tmp_path / "results/designs_tried.csv")
+    assert tried["nlp_status"][0] == "Solve_Succeeded"
+    assert np.isclose(tried["C11"][0], 0.2, atol=1e-6)
+    assert np.isclose(m["summary"]["optimum"]["verified_objective"], linear_peak(0.2), rtol=2e-3)
+    assert m["summary"]["improvement"] > 0.4
+    assert (tmp_path / "figures/before_after.png").is_file()
+    m2 = run_optimization(tmp_path, progress=False)         # the start is recorded: skipped
+    assert read_csv(tmp_path / "results/designs_tried.csv")["wall_time_s"][0] == tried["wall_time_s"][0]
+    assert np.isclose(m2["summary"]["optimum"]["C11"], m["summary"]["optimum"]["C11"], rtol=1e-10)
+
+
+@pytest.mark.parametrize("edit, field", [
+    ('band = [0.8, 1.2]', 'band = [0.8]'),
+    ('name = "C11", lower = 0.05', 'name = "C99", lower = 0.05'),
+    ('grid_points = 5', 'grid_points = 1'),
+])
+def test_optimization_study_errors_name_the_field(tmp_path, edit, field):
+    from gearhbm.optimize_cli import run_optimization
+    (tmp_path / "study.toml").write_text(TINY_OPT.replace(edit, field))
+    with pytest.raises(ConfigError) as err:
+        run_optimization(tmp_path, progress=False)
+    assert err.value.field.split(".")[0] in ("objective", "design", "nlp")
+    assert not (tmp_path / "results").exists()
