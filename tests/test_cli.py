@@ -122,6 +122,7 @@ def test_list(tmp_path, capsys, monkeypatch):
 
 def test_repository_studies_pass_check(capsys):
     root = Path(__file__).resolve().parents[1] / "studies"
-    dirs = [str(p.parent) for p in sorted(root.glob("*/study.toml"))]
+    dirs = [str(p.parent) for p in sorted(root.glob("*/study.toml"))
+            if "[design]" not in p.read_text()]      # optimization studies: test_optimize.py
     assert dirs
     assert main(["check", *dirs]) == 0

@@ -13,7 +13,8 @@ from gearhbm.errors import ConfigError
 from gearhbm.parameter_sets import load_parameter_set
 
 REPO = Path(__file__).resolve().parents[1]
-STUDY_FILES = sorted((REPO / "studies").glob("*/study.toml"))
+# Optimization studies ([design] section) are validated by gearhbm.optimize_cli (test_optimize.py).
+STUDY_FILES = sorted(p for p in (REPO / "studies").glob("*/study.toml") if "[design]" not in p.read_text())
 
 ONE_MESH = """
 [model]

@@ -227,3 +227,14 @@ def test_optimization_study_errors_name_the_field(tmp_path, edit, field):
         run_optimization(tmp_path, progress=False)
     assert err.value.field.split(".")[0] in ("objective", "design", "nlp")
     assert not (tmp_path / "results").exists()
+
+
+def test_repository_optimization_studies_validate():
+    from pathlib import Path
+    from gearhbm.optimize_cli import is_optimization_study, load_optimization
+    root = Path(__file__).resolve().parents[1] / "studies"
+    dirs = [p.parent for p in sorted(root.glob("*/study.toml")) if is_optimization_study(p.parent)]
+    assert {d.name for d in dirs} >= {"opt_mesh_phase", "opt_contact_ratio"}
+    for d in dirs:
+        st = load_optimization(d)
+        assert st.objective.band == (0.5, 1.7)
