@@ -130,8 +130,8 @@ def _cmd_check(args) -> int:
     for d in args.directories:
         cfg = check_study(d)
         p = cfg.params()
-        stages = ["hbm"] + ([f"ni_{x}" for x in cfg.ni.directions] if cfg.ni else []) + \
-            (["figures"] if cfg.figures.enabled else [])
+        from .study import _plan
+        stages = _plan(cfg, None)     # the same list `gearhbm run` would run
         c = cfg.continuation
         if cfg.kind == "cases":
             stages = [case.stage for case in cfg.cases] + (["figures"] if cfg.figures.enabled else [])

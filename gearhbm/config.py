@@ -30,7 +30,7 @@ from .params import ModelParams, as_fraction
 STUDY_FILE = "study.toml"
 
 SECTIONS = ("study", "model", "gears", "hbm", "continuation", "stability", "ni", "figures", "cases", "grid",
-            "bifurcation")
+            "bifurcation", "verification", "subharmonics", "maps")
 STUDY_KINDS = ("single", "cases", "bifurcation")
 # Sections a case may change (a deep patch of the base study); figures and [study] are shared.
 CASE_SECTIONS = ("model", "gears", "hbm", "continuation", "stability", "ni")
@@ -713,6 +713,9 @@ class StudyConfig:
     case_specs: tuple = ()                  # the [[cases]] tables as written (for to_dict)
     grid: dict = field(default_factory=dict)
     bifurcation: "BifurcationSection | None" = None
+    verification: "VerificationSection | None" = None
+    subharmonics: "SubharmonicsSection | None" = None
+    maps: "object | None" = None            # gearhbm.maps.MapsSection (kind "cases")
 
     @property
     def kind(self) -> str:
@@ -742,6 +745,12 @@ class StudyConfig:
                   ni=NiSection.from_dict(d["ni"], cont, hbm) if "ni" in d else None,
                   figures=FiguresSection.from_dict(d.get("figures", {})), path=path)
         cfg.validate()
+        if "verification" in d:
+            if cfg.ni is None:
+                raise ConfigError("verification", d["verification"], "an [ni] section too (it checks HBM against NI)")
+            cfg = dataclasses.replace(cfg, verification=VerificationSection.from_dict(d["verification"]))
+        if "subharmonics" in d:
+            cfg = dataclasses.replace(cfg, subharmonics=SubharmonicsSection.from_dict(d["subharmonics"], cont))
         if study.kind == "bifurcation":
             cfg = dataclasses.replace(cfg, bifurcation=BifurcationSection.from_dict(d["bifurcation"]))
         if study.kind == "cases":
@@ -750,6 +759,8 @@ class StudyConfig:
             grid = _table("grid", d.get("grid", {}))
             cfg = dataclasses.replace(cfg, case_specs=specs, grid=grid,
                                       cases=build_cases(_base_dict(d), specs, grid))
+        if "maps" in d:
+            cfg = dataclasses.replace(cfg, maps=_maps_section(d["maps"], cfg))
         return cfg
 
     def validate(self) -> ModelParams:
@@ -786,6 +797,12 @@ class StudyConfig:
             d["grid"] = dict(self.grid)
         if self.bifurcation is not None:
             d["bifurcation"] = self.bifurcation.to_dict()
+        if self.verification is not None:
+            d["verification"] = self.verification.to_dict()
+        if self.subharmonics is not None:
+            d["subharmonics"] = self.subharmonics.to_dict()
+        if self.maps is not None:
+            d["maps"] = self.maps.to_dict()
         return d
 
     def section_hash(self, *names) -> str:
@@ -824,9 +841,20 @@ def _study_kind(d: dict, study: StudySection) -> str:
     return kind
 
 
+def _maps_section(d: dict, cfg: "StudyConfig"):
+    """[maps] of a multi-case study: its axes must be axes of the cases."""
+    from .cases import case_axes
+    from .maps import MapsSection
+    from .summary import numeric_columns
+    if cfg.kind != "cases":
+        raise ConfigError("maps", d, 'absent unless study.kind = "cases" (maps are drawn over case axes)')
+    n_mesh = cfg.params().n_mesh
+    return MapsSection.from_dict(d, case_axes(cfg.cases), numeric_columns(cfg.continuation.parameter, n_mesh))
+
+
 def _base_dict(d: dict) -> dict:
     """The study without its case list: what every case patches."""
-    out = {k: v for k, v in d.items() if k not in ("cases", "grid", "bifurcation")}
+    out = {k: v for k, v in d.items() if k not in ("cases", "grid", "bifurcation", "maps")}
     if "study" in out:          # each case is a single study
         out["study"] = {k: v for k, v in out["study"].items() if k != "kind"}
     return out
@@ -896,6 +924,60 @@ class BifurcationSection:
     def grid(self) -> np.ndarray:
         n = max(int(round((self.stop - self.start) / self.step)), 1)
         return np.round(np.linspace(self.start, self.stop, n + 1), 12)
+
+
+@dataclass(frozen=True)
+class VerificationSection:
+    """[verification]: HBM at a converged R against every stable period-1 NI point (same branch)."""
+
+    harmonics: int = 9
+    time_points: int = 1024
+
+    KEYS = ("harmonics", "time_points")
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "VerificationSection":
+        _table("verification", d)
+        _check_keys("verification", d, cls.KEYS)
+        R = _integer("verification.harmonics", d.get("harmonics", cls.harmonics), ge=1, le=200)
+        Q = _integer("verification.time_points", d.get("time_points", cls.time_points), ge=2 * R + 1)
+        return cls(harmonics=R, time_points=Q)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class SubharmonicsSection:
+    """[subharmonics]: period-2 (4, ...) branches switched from the period doublings of the branch."""
+
+    depth: int = 1
+    harmonics: int = 18
+    time_points: int = 1024
+    start: float | None = None
+    stop: float | None = None
+    figure: str = "fig02_period2.png"
+
+    KEYS = ("depth", "harmonics", "time_points", "start", "stop", "figure")
+
+    @classmethod
+    def from_dict(cls, d: dict, cont: "ContinuationSection") -> "SubharmonicsSection":
+        _table("subharmonics", d)
+        _check_keys("subharmonics", d, cls.KEYS)
+        R = _integer("subharmonics.harmonics", d.get("harmonics", cls.harmonics), ge=2, le=400)
+        Q = _integer("subharmonics.time_points", d.get("time_points", cls.time_points), ge=2 * R + 1)
+        if Q % 2:
+            raise ConfigError("subharmonics.time_points", Q, "an even integer (it is halved for period 1)")
+        start = _number("subharmonics.start", d.get("start", min(cont.start, cont.stop)), gt=0)
+        stop = _number("subharmonics.stop", d.get("stop", max(cont.start, cont.stop)), gt=start)
+        fig = _string("subharmonics.figure", d.get("figure", cls.figure))
+        if not fig.endswith(".png") or "/" in fig:
+            raise ConfigError("subharmonics.figure", fig, "a file name ending in .png (written to figures/)")
+        return cls(depth=_integer("subharmonics.depth", d.get("depth", cls.depth), ge=1, le=4),
+                   harmonics=R, time_points=Q, start=start, stop=stop, figure=fig)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
 
 
 def _panels(v, start, stop) -> tuple:

@@ -199,6 +199,25 @@ class SweepResult:
     coefficients: np.ndarray | None = None   # (N, L, 2R+1) of period-1 points (NaN otherwise)
     meta: dict = field(default_factory=dict)
 
+    _ARRAYS = ("Lambda", "rms", "mean", "period", "amplitudes", "contact", "final_state", "coefficients")
+
+    def save(self, path) -> None:
+        """Arrays to ``path.npz`` (deterministic bytes), direction and status to ``path.json``."""
+        from .io import atomic_write_bytes, atomic_write_text, npz_bytes
+        path = Path(path)
+        arrays = {k: getattr(self, k) for k in self._ARRAYS if getattr(self, k) is not None}
+        atomic_write_bytes(path.with_suffix(".npz"), npz_bytes(arrays))
+        meta = {"direction": self.direction, "meta": {k: v for k, v in self.meta.items() if k != "options"}}
+        atomic_write_text(path.with_suffix(".json"), json.dumps(meta, indent=1, default=_jsonable))
+
+    @classmethod
+    def load(cls, path) -> "SweepResult":
+        path = Path(path)
+        meta = json.loads(path.with_suffix(".json").read_text())
+        with np.load(path.with_suffix(".npz")) as z:
+            arrays = {k: z[k] for k in z.files}
+        return cls(direction=meta["direction"], meta=meta.get("meta", {}), **arrays)
+
     def table(self) -> dict:
         N, L = self.rms.shape
         cols = {"Lambda": np.asarray(self.Lambda)}

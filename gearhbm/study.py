@@ -41,7 +41,7 @@ from .io import atomic_write_bytes, read_csv, sha256_file, sha256_text, write_cs
 from .progress import Progress, log
 
 RESULTS, FIGURES, MANIFEST = "results", "figures", "manifest.json"
-STAGES = ("hbm", "ni_up", "ni_down", "figures")
+STAGES = ("hbm", "ni_up", "ni_down", "verify_ni", "subharmonics", "figures")
 ONLY = ("hbm", "ni", "figures")
 OK = ("completed", "skipped")
 MANIFEST_VERSION = 1
@@ -144,7 +144,15 @@ def stage_hash(cfg: StudyConfig, stage: str, inputs: dict | None = None) -> str:
     if stage == "hbm":
         return cfg.section_hash("model", "hbm", "continuation", "stability")
     if stage in ("ni_up", "ni_down"):
-        return sha256_text(json.dumps({"direction": stage[3:], "sections": cfg.section_hash("model", "ni")}))
+        # "files": 2 since the sweeps also save their arrays (.npz) for the verification stage.
+        return sha256_text(json.dumps({"direction": stage[3:], "sections": cfg.section_hash("model", "ni"),
+                                       "files": 2}))
+    if stage == "verify_ni":
+        return sha256_text(json.dumps({"sections": cfg.section_hash("model", "verification"),
+                                       "inputs": dict(sorted((inputs or {}).items()))}))
+    if stage == "subharmonics":
+        return sha256_text(json.dumps({"sections": cfg.section_hash("model", "subharmonics"),
+                                       "inputs": dict(sorted((inputs or {}).items()))}))
     payload = {"figures": cfg.figures.to_dict(), "parameter": cfg.continuation.parameter,
                "xlim": [cfg.continuation.start, cfg.continuation.stop],
                "rms_harmonics": cfg.hbm.rms_harmonics, "harmonics": cfg.hbm.harmonics,
@@ -251,6 +259,7 @@ def _run_ni(cfg: StudyConfig, directory: Path, direction: str, show: bool, sub: 
         bar.close()
     rel = f"{sub}/sweep_{direction}.csv"
     write_csv(directory / rel, res.table())
+    res.save(directory / sub / f"sweep_{direction}")   # coefficients and states, for verification
     period = np.asarray(res.period, dtype=int)
     periods = {str(k): int(np.sum(period == k)) for k in sorted(set(period.tolist()))}
     meta = res.meta or {}
@@ -261,7 +270,47 @@ def _run_ni(cfg: StudyConfig, directory: Path, direction: str, show: bool, sub: 
     # surfaces as an integrator failure, so the stage must run again next time.
     status = meta.get("status", "completed")
     outcome = status if status in ("interrupted", "failed") else "completed"
-    return info, [rel], outcome
+    return info, [rel, f"{sub}/sweep_{direction}.npz", f"{sub}/sweep_{direction}.json"], outcome
+
+
+def _stage_inputs(directory: Path, stages: dict, names, suffixes) -> dict:
+    """Digests of the finished outputs of `names` ending in `suffixes` (what a stage reads)."""
+    inputs = {}
+    for name in names:
+        entry = stages.get(name) or {}
+        if entry.get("status") in OK:
+            inputs.update((rel, d) for rel, d in (entry.get("outputs") or {}).items() if rel.endswith(suffixes))
+    return inputs
+
+
+def _run_verify_ni(cfg: StudyConfig, directory: Path, inputs: dict):
+    """HBM at a converged R against every period-1 NI point of the stored sweeps."""
+    from .results import SweepResult
+    from .verification import compare_with_ni, summarize
+    model = build_model(cfg)
+    tables, info = [], {}
+    for rel in sorted(r for r in inputs if r.endswith(".npz")):
+        sw = SweepResult.load(directory / rel)
+        tab = compare_with_ni(model, sw, cfg.verification.harmonics, cfg.verification.time_points,
+                              cfg.stability.make_options(), cfg.hbm.rms_harmonics)
+        tables.append(tab)
+        info[sw.direction] = summarize(tab, model.n_mesh)
+    if not tables:
+        return {"message": "no finished NI sweep to verify against"}, [], "completed"
+    merged = {k: np.concatenate([t[k] for t in tables]) for k in tables[0]}
+    rel = f"{RESULTS}/hbm_vs_ni.csv"
+    write_csv(directory / rel, merged)
+    return info, [rel], "completed"
+
+
+def _run_subharmonics(cfg: StudyConfig, directory: Path, show: bool):
+    from .subharmonic_study import run_subharmonics
+    s = cfg.subharmonics
+    info, outs = run_subharmonics(build_model(cfg), directory, harmonics=s.harmonics,
+                                  time_points=s.time_points, depth=s.depth, lo=s.start, hi=s.stop,
+                                  figure=s.figure, dpi=cfg.figures.dpi,
+                                  progress=(lambda msg: log(f"subharmonics: {msg}", show)))
+    return info, outs, "completed"
 
 
 def _figure_inputs(directory: Path, stages: dict) -> dict:
@@ -315,6 +364,11 @@ def _plan(cfg: StudyConfig, only: str | None) -> list[str]:
         stages = ni
     else:
         stages = []
+    if only is None:
+        if cfg.verification is not None and cfg.ni is not None:
+            stages.append("verify_ni")
+        if cfg.subharmonics is not None:
+            stages.append("subharmonics")
     if cfg.figures.enabled:
         stages.append("figures")
     return stages
@@ -326,6 +380,10 @@ def _configured(cfg: StudyConfig) -> set:
         out |= {f"ni_{d}" for d in cfg.ni.directions}
     if cfg.figures.enabled:
         out.add("figures")
+    if cfg.verification is not None and cfg.ni is not None:
+        out.add("verify_ni")
+    if cfg.subharmonics is not None:
+        out.add("subharmonics")
     return out
 
 
@@ -448,6 +506,10 @@ def _run_stages(cfg, directory, plan, stages, old_stages, force, progress, param
     """Run the planned stages in order, recording each in `stages` and saving the manifest."""
     for name in plan:
         inputs = _figure_inputs(directory, stages) if name == "figures" else None
+        if name == "verify_ni":
+            inputs = _stage_inputs(directory, stages, ("ni_up", "ni_down"), (".npz",))
+        elif name == "subharmonics":
+            inputs = _stage_inputs(directory, stages, ("hbm", "ni_up", "ni_down"), (".csv", ".npz", ".json"))
         h = stage_hash(cfg, name, inputs)
         prev = old_stages.get(name)
         if not force and _fresh(directory, prev, h):
@@ -466,6 +528,10 @@ def _run_stages(cfg, directory, plan, stages, old_stages, force, progress, param
                 info, outs, outcome = _run_hbm(cfg, directory, progress)
             elif name == "figures":
                 info, outs, outcome = _run_figures(cfg, directory, inputs, params.n_mesh)
+            elif name == "verify_ni":
+                info, outs, outcome = _run_verify_ni(cfg, directory, inputs)
+            elif name == "subharmonics":
+                info, outs, outcome = _run_subharmonics(cfg, directory, progress)
             else:
                 info, outs, outcome = _run_ni(cfg, directory, name[3:], progress)
         except KeyboardInterrupt:
@@ -515,6 +581,14 @@ def _describe(info: dict) -> str:
         parts.append("periods " + ", ".join(f"{k}: {n}" for k, n in info["periods"].items()))
     if "figures" in info:
         parts.append(f"{info['figures']} figures")
+    if "branches" in info:
+        parts.append(f"{info['branches']} branches of period {info.get('period_multiples')}; "
+                     f"{info.get('ni_points_matched', 0)} NI points matched")
+    for d in ("up", "down"):
+        if isinstance(info.get(d), dict):
+            v = info[d]
+            diffs = ", ".join(f"{k[:2]} {v[k]:.1e}" for k in v if k.endswith("rel_diff_max"))
+            parts.append(f"{d}: {v['stable_points']} stable period-1 points, max rms difference {diffs}")
     if info.get("result_status") not in (None, "completed"):
         parts.append(f"status {info['result_status']}: {info.get('message', '')}")
     return "; ".join(parts)

@@ -1,37 +1,31 @@
-"""Period-2 (and period-4) branches inside the unstable band of the Fig. 2 study.
+"""The subharmonics stage of a study: period-2, 4, ... branches switched from the period-1 branch.
 
-Reads the stored period-1 branch (results/branch.npz/json) and NI sweeps of this study, switches
-onto the doubled-period branches at every located period doubling (branch_switching), compares
-every NI point of period 2 with the period-2 HB solution at the same Lambda, and writes
+Reads the stage's inputs from the study folder (results/branch.*, results/sweep_*.csv), switches onto
+the doubled-period branches at every located period doubling (gearhbm.branch_switching), compares
+every NI point of period m >= 2 with the period-m HB solution at the same Lambda, and writes
 
     results/period2_branches.csv        one row per branch point (subharmonic.branch_table columns)
-    results/period2_special_points.csv  the special points of those branches (their doublings)
-    results/period2_vs_ni.csv           NI period-2 points against HB (rms over the orders of Lambda/2)
+    results/period2_special_points.csv  the special points of those branches (their own doublings)
+    results/period2_vs_ni.csv           NI period-m points against HB (rms over the orders of Lambda/m)
     results/period2_summary.json        switch points, Floquet cross-checks, R, Q, wall times
-    figures/fig02_period2.png           the overlay
-
-Run:  python studies/fig02_frequency_response/period2.py [--depth 2] [--harmonics 18]
+    figures/fig02_period2.png           the overlay (figure name from [subharmonics] figure)
 """
 from __future__ import annotations
 
-import argparse
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
-from gearhbm import branch_switching as bs
-from gearhbm import subharmonic as sh
-from gearhbm.config import build_model, load_study
-from gearhbm.floquet import Floquet, FloquetOptions
-from gearhbm.hbm import HarmonicBalance
-from gearhbm.io import atomic_write_bytes, read_csv, write_csv, write_json, write_rows_csv
-from gearhbm.plotting import figure_bytes
-from gearhbm.results import Branch
-from gearhbm.subharmonic_plots import figure_subharmonic
+from . import branch_switching as bs
+from . import subharmonic as sh
+from .floquet import Floquet, FloquetOptions
+from .hbm import HarmonicBalance
+from .io import atomic_write_bytes, read_csv, write_csv, write_json, write_rows_csv
+from .results import Branch
 
-HERE = Path(__file__).resolve().parent
+OUTPUTS = ("results/period2_branches.csv", "results/period2_special_points.csv",
+           "results/period2_vs_ni.csv", "results/period2_summary.json")
 
 
 def concat_tables(tables: list[dict]) -> dict:
@@ -41,7 +35,7 @@ def concat_tables(tables: list[dict]) -> dict:
                                for t, ni in zip(tables, n)]) for k in keys}
 
 
-def compare_with_ni(model, branches, sweeps, harmonics, time_points, rms_harmonics=3):
+def compare_periodic_with_ni(model, branches, sweeps, harmonics, time_points, rms_harmonics=3):
     """Rows: every NI point of period m with the HB solution of period m nearest to it."""
     rows = []
     solvers: dict = {}
@@ -82,28 +76,23 @@ def compare_with_ni(model, branches, sweeps, harmonics, time_points, rms_harmoni
     return rows
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--study", default=str(HERE), help="study folder (default: this one)")
-    ap.add_argument("--harmonics", type=int, default=18, help="R of the period-2 HB (orders of Lambda/2)")
-    ap.add_argument("--time-points", type=int, default=1024, help="Q of the period-2 HB (even)")
-    ap.add_argument("--depth", type=int, default=2, help="1: period 2 only; 2: also period 4; ...")
-    ap.add_argument("--lo", type=float, default=1.6)
-    ap.add_argument("--hi", type=float, default=2.2)
-    a = ap.parse_args(argv)
-    study = Path(a.study)
+def run_subharmonics(model, directory: Path, *, harmonics: int, time_points: int, depth: int,
+                     lo: float, hi: float, figure: str | None = "fig02_period2.png", dpi: int = 150,
+                     progress=None) -> tuple[dict, list[str]]:
+    """Compute, write and summarize the subharmonic branches of a finished single-case study."""
+    from .plotting import figure_bytes
+    from .subharmonic_plots import figure_subharmonic
+    directory = Path(directory)
+    res = directory / "results"
     t0 = time.perf_counter()
-    model = build_model(load_study(study))
-    p1 = Branch.load(study / "results" / "branch")
-    sweeps = {d: read_csv(study / "results" / f"sweep_{d}.csv") for d in ("up", "down")
-              if (study / "results" / f"sweep_{d}.csv").is_file()}
-    branches = bs.subharmonic_branches(model, p1, harmonics=a.harmonics, time_points=a.time_points,
-                                       depth=a.depth, bounds=(a.lo, a.hi), stability=FloquetOptions(),
-                                       progress=lambda msg: print(msg, flush=True))
+    p1 = Branch.load(res / "branch")
+    sweeps = {d: read_csv(res / f"sweep_{d}.csv") for d in ("up", "down") if (res / f"sweep_{d}.csv").is_file()}
+    branches = bs.subharmonic_branches(model, p1, harmonics=harmonics, time_points=time_points,
+                                       depth=depth, bounds=(lo, hi), stability=FloquetOptions(),
+                                       progress=progress)
     t_branches = time.perf_counter() - t0
-    res = study / "results"
     tables = [sh.branch_table(b, branch_id=i, orders=6 * b.period_multiple) for i, b in enumerate(branches)]
-    write_csv(res / "period2_branches.csv", concat_tables(tables))
+    write_csv(res / "period2_branches.csv", concat_tables(tables) if tables else {"branch": []})
     sps = []
     for i, b in enumerate(branches):
         for s in b.special_points:
@@ -112,20 +101,19 @@ def main(argv=None):
             sps.append(row)
     write_rows_csv(res / "period2_special_points.csv", sps)
     t1 = time.perf_counter()
-    ni_rows = compare_with_ni(model, branches, sweeps, a.harmonics, a.time_points)
+    ni_rows = compare_periodic_with_ni(model, branches, sweeps, harmonics, time_points)
     write_rows_csv(res / "period2_vs_ni.csv", ni_rows)
-    p2 = [r for r in ni_rows if r["period"] == 2]
     matched = [r for r in ni_rows if r["branch"] >= 0]
     summary = {
-        "harmonics_period2": a.harmonics, "time_points_period2": a.time_points, "depth": a.depth,
-        "bounds": [a.lo, a.hi],
+        "harmonics_period2": harmonics, "time_points_period2": time_points, "depth": depth,
+        "bounds": [lo, hi],
         "branches": [{"branch": i, "period": b.period_multiple, "harmonics": b.harmonics,
                       "points": len(b), "status": b.status, "message": b.message,
                       "Lambda_range": [float(b.param.min()), float(b.param.max())],
                       "switch": b.meta.get("switch"),
                       "special_points": [(s.kind, s.param) for s in b.special_points],
                       "wall_time_s": b.meta.get("wall_time")} for i, b in enumerate(branches)],
-        "ni_period2_points": len(p2),
+        "ni_period2_points": sum(1 for r in ni_rows if r["period"] == 2),
         "ni_points_matched": len(matched),
         "ni_max_rel_err_by_period": {str(m): max((r["rel_err_max"] for r in matched if r["period"] == m), default=None)
                                      for m in sorted({r["period"] for r in matched})},
@@ -136,14 +124,12 @@ def main(argv=None):
         "wall_time_branches_s": t_branches, "wall_time_ni_compare_s": time.perf_counter() - t1,
     }
     write_json(res / "period2_summary.json", summary)
-    special = read_csv(res / "special_points.csv") if (res / "special_points.csv").is_file() else None
-    fig = figure_subharmonic(p1, branches, sweeps=list(sweeps.values()), xlim=(a.lo, a.hi), special=special)
-    atomic_write_bytes(study / "figures" / "fig02_period2.png", figure_bytes(fig, "png", 150))
-    print(json.dumps({k: v for k, v in summary.items() if k != "branches"}, indent=1, default=str))
-    for b in summary["branches"]:
-        print(b["period"], b["points"], b["status"], b["Lambda_range"], b["switch"]["param"],
-              b["switch"]["floquet_cosine"], b["special_points"], f"{b['wall_time_s']:.1f}s")
-
-
-if __name__ == "__main__":
-    main()
+    outputs = list(OUTPUTS)
+    if figure:
+        special = read_csv(res / "special_points.csv") if (res / "special_points.csv").is_file() else None
+        fig = figure_subharmonic(p1, branches, sweeps=list(sweeps.values()), xlim=(lo, hi), special=special)
+        atomic_write_bytes(directory / "figures" / figure, figure_bytes(fig, "png", dpi))
+        outputs.append(f"figures/{figure}")
+    info = {"branches": len(branches), "period_multiples": sorted({b.period_multiple for b in branches}),
+            "ni_points_matched": len(matched), "ni_max_rel_err_by_period": summary["ni_max_rel_err_by_period"]}
+    return info, outputs
