@@ -469,3 +469,86 @@ def figure_bifurcation(periods, points, panels=(), y: str = "p1", title: str = "
     if title:
         fig.suptitle(title, fontsize=9)
     return fig
+
+
+# --- design maps of a grid study ----------------------------------------------------------------------
+_PARAM_TEX = {"kappa": r"$\kappa$", "damping_ratio": r"$\zeta$", "torque": r"$T_1$ [N m]",
+              "damping_scale": "damping scale", "load_scale": "load scale", "phase": r"$\Gamma$"}
+_QUANTITY_TEXT = {"unstable_width": r"width of $\Lambda$ without stable period-1 motion",
+                  "folds": "number of folds", "period_doublings": "number of period doublings"}
+
+
+def parameter_label(path: str, labels: dict | None = None) -> str:
+    """Axis label of a case axis: the [maps] label, else the parameter's symbol and its path."""
+    if labels and path in labels:
+        return labels[path]
+    last = path.split(".")[-1]
+    return f"{_PARAM_TEX[last]} ({path})" if last in _PARAM_TEX else path
+
+
+def quantity_label(column: str) -> str:
+    m = re.fullmatch(r"p(\d)_peak_rms(_stable)?", column)
+    if m:
+        return rf"peak $p_{m[1]}^{{(\mathrm{{rms}})}}$" + (" over stable solutions" if m[2] else " (all solutions)")
+    m = re.fullmatch(r"p(\d)_peak_(\w+?)(_stable)?", column)
+    if m:
+        return rf"{axis_label(m[2])} of the peak of $p_{m[1]}$" + (" (stable)" if m[3] else "")
+    return _QUANTITY_TEXT.get(column, column)
+
+
+def _edges(v: np.ndarray) -> np.ndarray:
+    """Cell edges for pcolormesh around sorted centres (half-way between neighbours)."""
+    if len(v) == 1:
+        return np.array([v[0] - 0.5, v[0] + 0.5]) if v[0] == 0 else v[0] * np.array([0.95, 1.05])
+    mid = (v[1:] + v[:-1]) / 2
+    return np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
+
+
+def _mark_design(ax, x, y, label="paper's design"):
+    ax.plot([x], [y], marker="*", ms=13, mfc="w", mec="k", mew=1.2, ls="none", label=label, zorder=5)
+    ax.legend(loc="upper right", fontsize=7, framealpha=0.85)
+
+
+def figure_heat_map(xs, ys, Z, x_label: str, y_label: str, value_label: str, design=None,
+                    title: str = "") -> Figure:
+    """A summary column over two axes (pcolormesh, one cell per case, colourbar); NaN = failed."""
+    import matplotlib
+    fig = Figure(figsize=(5.6, 4.4))
+    ax = fig.add_subplot(1, 1, 1)
+    cmap = matplotlib.colormaps["viridis"].copy()
+    cmap.set_bad("0.85")
+    mesh = ax.pcolormesh(_edges(xs), _edges(ys), np.ma.masked_invalid(Z), cmap=cmap, shading="flat")
+    fig.colorbar(mesh, ax=ax, label=value_label)
+    ax.set_xlabel(x_label)
+    ax.set_ylabel(y_label)
+    if design is not None:
+        _mark_design(ax, *design)
+    if title:
+        ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def figure_stability_chart(lam, values, counts, y_label: str, design_y=None, title: str = "",
+                           parameter: str = "Lambda") -> Figure:
+    """Stable period-1 solutions over (Lambda, axis): none (red), one (white), 2+ (blue)."""
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+    fig = Figure(figsize=(6.4, 4.2))
+    ax = fig.add_subplot(1, 1, 1)
+    cmap = ListedColormap(["tab:red", "white", "tab:blue"])
+    norm = BoundaryNorm([-0.5, 0.5, 1.5, 2.5], cmap.N)
+    mesh = ax.pcolormesh(_edges(np.asarray(lam, float)), _edges(np.asarray(values, float)),
+                         np.minimum(counts, 2), cmap=cmap, norm=norm, shading="flat")
+    bar = fig.colorbar(mesh, ax=ax, ticks=[0, 1, 2])
+    bar.ax.set_yticklabels(["none\n(unstable)", "one", "2+\n(coexisting)"], fontsize=7)
+    bar.set_label("stable period-1 solutions")
+    ax.set_xlabel(axis_label(parameter))
+    ax.set_ylabel(y_label)
+    if design_y is not None:
+        ax.axhline(design_y, color="k", lw=0.8, ls=":")
+        ax.plot([], [], color="k", lw=0.8, ls=":", label="paper's design")
+        ax.legend(loc="upper left", fontsize=7, framealpha=0.85)
+    if title:
+        ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    return fig

@@ -75,7 +75,7 @@ def write(tmp_path, text) -> Path:
 
 def statuses(d) -> dict:
     m = json.loads((d / "manifest.json").read_text())
-    return {k: v["status"] for k, v in m["stages"].items()}
+    return {k: v["status"] for k, v in m["stages"].items() if k != "summary"}   # rewritten every run
 
 
 # --- the case machinery ---------------------------------------------------------------------------
@@ -99,7 +99,7 @@ def test_cases_run_in_parallel_resume_and_recompute_only_what_changed(tmp_path):
     # one changed case is recomputed, the others are not; the figure is redrawn
     (d / "study.toml").write_text(CASES.replace("model.set.kappa = 0.3", "model.set.kappa = 0.25"))
     m = run_study(d, progress=False, executor=SerialExecutor())
-    st = {k: v["status"] for k, v in m["stages"].items()}
+    st = {k: v["status"] for k, v in m["stages"].items() if k != "summary"}
     assert st == {"case:k0.2": "skipped", "case:k0.3": "completed", "case:b0.5": "skipped",
                   "figures": "completed"}
     assert (d / "results" / "case_k0.3" / "branch.csv").read_bytes() != first
