@@ -585,6 +585,10 @@ def verify_design(problem: DesignProblem, d, ni=None, progress=None) -> Verifica
             sweeps[direction] = res
             m = (res.Lambda >= lo) & (res.Lambda <= hi)
             ni_max[direction] = float(np.max(obj.evaluate(res.rms[m]))) if m.any() else np.nan
+    if br.status != "completed" or lam.max() < hi:
+        # The branch did not cross the band (it turned back or stopped): not verified.
+        return Verification(d=d, objective=np.nan, hbm_stable=np.nan, ni_up=None, ni_down=None,
+                            unstable_fraction=1 - float(np.mean(covered)), branch=br, sweeps=sweeps)
     if obj.measure == "peak":
         value = float(np.nanmax([hbm, *ni_max.values()]))
     else:

@@ -248,7 +248,7 @@ def run_optimization(directory, force: bool = False, progress: bool = True) -> d
                      "wall_time_s": round(time.perf_counter() - t0, 2)})
         write_rows_csv(directory / TRIED, rows)     # written as it goes: audit and resume
         log(f"start {j}: NLP {res.objective:.5f} ({res.status}), verified (HBM) {ver.hbm_stable:.5f}", progress)
-    best = min(rows, key=lambda r: float(r["verified_hbm_stable"]))
+    best = min(rows, key=lambda r: np.inf if np.isnan(float(r["verified_hbm_stable"])) else float(r["verified_hbm_stable"]))
     d_best = np.array([float(best[n]) for n in names])
     d_base = np.array([v.initial for v in study.variables])
     log("verifying the baseline and the optimum (continuation + NI up/down)", progress)
@@ -266,7 +266,7 @@ def run_optimization(directory, force: bool = False, progress: bool = True) -> d
                "optimizer_hb_evaluations": opt_cost}
     if study.grid is not None:
         grid_rows = run_grid(study, exact, directory, h, progress)
-        g_best = min(grid_rows, key=lambda r: float(r["objective"]))
+        g_best = min(grid_rows, key=lambda r: np.inf if np.isnan(float(r["objective"])) else float(r["objective"]))
         grid_cost = int(sum(float(r["hb_evaluations"]) for r in grid_rows))
         summary["grid"] = {"points": len(grid_rows), "best_objective": float(g_best["objective"]),
                            study.grid[0]: float(g_best[study.grid[0]]), "hb_evaluations": grid_cost,
