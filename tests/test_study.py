@@ -58,7 +58,8 @@ dpi = 40
 """
 
 EXPECTED = ["results/branch.csv", "results/special_points.csv", "results/branch.npz", "results/branch.json",
-            "results/sweep_up.csv", "results/sweep_down.csv", "figures/rms.png", "figures/harmonics_p1.png",
+            "results/sweep_up.csv", "results/sweep_down.csv", "results/sweep_up.npz", "results/sweep_up.json",
+            "results/sweep_down.npz", "results/sweep_down.json", "figures/rms.png", "figures/harmonics_p1.png",
             "manifest.json"]
 
 
