@@ -1,6 +1,6 @@
 """The ``gearhbm`` command.
 
-    gearhbm run DIR [--only hbm|ni|figures] [--force] [--quiet]
+    gearhbm run DIR [--only hbm|ni|figures] [--force] [--quiet] [--jobs N | --scheduler tcp://HOST:PORT]
     gearhbm info DIR | STUDY_TOML | PRESET [--convention paper|physical] [--json]
     gearhbm check DIR [DIR ...]
     gearhbm verify DIR [--rtol 1e-6]
@@ -202,7 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress or summary output")
     r.add_argument("--jobs", "-j", type=int, default=1,
                    help="worker processes for the cases of a multi-case or bifurcation study (default 1)")
-    r.add_argument("--scheduler", default=None, help=argparse.SUPPRESS)   # reserved: cluster executors
+    r.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="run the cases on this Dask scheduler instead of local processes (pip install 'gearhbm[dask]')")
     r.set_defaults(func=_cmd_run)
 
     i = sub.add_parser("info", help="dimensionless coefficients, natural frequencies, static deflections")

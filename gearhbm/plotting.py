@@ -515,8 +515,7 @@ def figure_heat_map(xs, ys, Z, x_label: str, y_label: str, value_label: str, des
     import matplotlib
     fig = Figure(figsize=(5.6, 4.4))
     ax = fig.add_subplot(1, 1, 1)
-    cmap = matplotlib.colormaps["viridis"].copy()
-    cmap.set_bad("0.85")
+    cmap = matplotlib.colormaps["viridis"].with_extremes(bad="0.85")     # grey: a failed case
     mesh = ax.pcolormesh(_edges(xs), _edges(ys), np.ma.masked_invalid(Z), cmap=cmap, shading="flat")
     fig.colorbar(mesh, ax=ax, label=value_label)
     ax.set_xlabel(x_label)
