@@ -48,7 +48,7 @@ def compare_periodic_with_ni(model, branches, sweeps, harmonics, time_points, rm
             for bid, b in enumerate(branches):
                 if b.period_multiple != m:
                     continue
-                ni_rms = np.array([sw["p1_rms"][j], sw["p2_rms"][j]], float)
+                ni_rms = np.array([sw[f"p{i + 1}_rms"][j] for i in range(model.n_mesh)], float)
                 for i in np.argsort(np.abs(b.param - L))[:6]:    # nearest rows (any fold sheet)
                     if abs(b.param[i] - L) > 0.05:
                         continue
@@ -58,21 +58,23 @@ def compare_periodic_with_ni(model, branches, sweeps, harmonics, time_points, rm
                                         Floquet(model, b.harmonics, period_multiple=m))
                     hb, fl = solvers[key]
                     sol = hb.solve(L, x0=b.x[i], raise_on_failure=False)
-                    if not sol.success or sh.subharmonic_norm(sol.x, 2, m) < 1e-4:
+                    if not sol.success or sh.subharmonic_norm(sol.x, model.n_mesh, m) < 1e-4:
                         continue
-                    rms = sh.period_rms(sol.x, 2, m, rms_harmonics)
+                    rms = sh.period_rms(sol.x, model.n_mesh, m, rms_harmonics)
                     err = float(np.max(np.abs(rms / ni_rms - 1)))
                     if best is None or err < best["rel_err_max"]:
                         fr = fl.analyse(sol.x, sol.P)
                         best = {"sweep": direction, "Lambda": L, "period": m, "branch": bid,
-                                "harmonics": b.harmonics, "ni_p1_rms": ni_rms[0], "ni_p2_rms": ni_rms[1],
-                                "hb_p1_rms": rms[0], "hb_p2_rms": rms[1], "rel_err_max": err,
-                                "hb_stable": int(fr.stable), "hb_mu_abs_max": fr.mu_abs_max}
+                                "harmonics": b.harmonics,
+                                **{f"ni_p{i + 1}_rms": ni_rms[i] for i in range(model.n_mesh)},
+                                **{f"hb_p{i + 1}_rms": rms[i] for i in range(model.n_mesh)},
+                                "rel_err_max": err, "hb_stable": int(fr.stable), "hb_mu_abs_max": fr.mu_abs_max}
             if cands:
                 rows.append(best or {"sweep": direction, "Lambda": L, "period": m, "branch": -1,
-                                     "harmonics": -1, "ni_p1_rms": sw["p1_rms"][j], "ni_p2_rms": sw["p2_rms"][j],
-                                     "hb_p1_rms": np.nan, "hb_p2_rms": np.nan, "rel_err_max": np.nan,
-                                     "hb_stable": -1, "hb_mu_abs_max": np.nan})
+                                     "harmonics": -1,
+                                     **{f"ni_p{i + 1}_rms": sw[f"p{i + 1}_rms"][j] for i in range(model.n_mesh)},
+                                     **{f"hb_p{i + 1}_rms": np.nan for i in range(model.n_mesh)},
+                                     "rel_err_max": np.nan, "hb_stable": -1, "hb_mu_abs_max": np.nan})
     return rows
 
 
@@ -97,7 +99,8 @@ def run_subharmonics(model, directory: Path, *, harmonics: int, time_points: int
     for i, b in enumerate(branches):
         for s in b.special_points:
             row = {"branch": i, "period": b.period_multiple, **s.as_row(b.parameter, b.n_mesh)}
-            row["p1_rms"], row["p2_rms"] = sh.period_rms(s.x, b.n_mesh, b.period_multiple)
+            for k, v in enumerate(sh.period_rms(s.x, b.n_mesh, b.period_multiple)):
+                row[f"p{k + 1}_rms"] = v
             sps.append(row)
     write_rows_csv(res / "period2_special_points.csv", sps)
     t1 = time.perf_counter()
@@ -127,7 +130,8 @@ def run_subharmonics(model, directory: Path, *, harmonics: int, time_points: int
     outputs = list(OUTPUTS)
     if figure:
         special = read_csv(res / "special_points.csv") if (res / "special_points.csv").is_file() else None
-        fig = figure_subharmonic(p1, branches, sweeps=list(sweeps.values()), xlim=(lo, hi), special=special)
+        fig = figure_subharmonic(p1, branches, sweeps=list(sweeps.values()), xlim=(lo, hi), special=special,
+                                 ys=[f"p{i + 1}_rms" for i in range(model.n_mesh)])
         atomic_write_bytes(directory / "figures" / figure, figure_bytes(fig, "png", dpi))
         outputs.append(f"figures/{figure}")
     info = {"branches": len(branches), "period_multiples": sorted({b.period_multiple for b in branches}),
