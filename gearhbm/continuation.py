@@ -334,6 +334,7 @@ class _Rows:
         self.y, self.mu, self.lio, self.stable, self.nit, self.ds = [], [], [], [], [], []
         self.n = 0
         self._last_eval = None
+        self._bp_last = None
 
     def stability(self, y):
         if self.floq is None:
@@ -358,6 +359,14 @@ class _Rows:
         self._last_eval = (y.copy(), fr)
         return fr
 
+    def _bp_sign(self, y, J, t):
+        """sign det([J; t]) at y, remembered for the next step (each point is 'b', then 'a')."""
+        if self._bp_last is not None and np.array_equal(self._bp_last[0], y):
+            return self._bp_last[1]
+        sg = _bp_test(J, t)
+        self._bp_last = (y.copy(), sg)
+        return sg
+
     def _n_unstable(self, fr):
         return int(np.sum(np.abs(fr.multipliers) > 1 + self.floq.options.unstable_tol))
 
@@ -369,7 +378,7 @@ class _Rows:
         fold = ta[-1] * tb[-1] < 0 and min(abs(ta[-1]), abs(tb[-1])) > 1e-12
         if fold:
             out.append(self._locate("fold", ya, ta, ds, correct, opts, lambda y, J, t: t[-1]))
-        if not fold and _bp_test(Ja, ta) != _bp_test(Jb, tb):
+        if not fold and self._bp_sign(ya, Ja, ta) != self._bp_sign(yb, Jb, tb):
             out.append(self._locate("branch_point", ya, ta, ds, correct, opts,
                                     lambda y, J, t: np.linalg.det(np.vstack([J, t[None, :]]))))
         if self.floq is not None:

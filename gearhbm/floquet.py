@@ -528,6 +528,7 @@ class Floquet:
         self._Pb = np.zeros(self.layout.size)
         self._Mb = np.zeros(n2 * n2)
         self._buffers: dict = {}
+        self._wmax: dict = {}
         self._eval = self._buffer(0)
         self._maps: dict = {}
         s = self.layout.split(np.arange(self.layout.size))
@@ -557,11 +558,18 @@ class Floquet:
         """
         if self.options.method != "rk4" or not self.options.refine:
             return 0
-        s = self.layout.split(np.asarray(P, dtype=float))
-        W = np.array(s["W"], dtype=float)
-        kh = np.abs(np.array(s["kh"], dtype=float)).reshape(self.n_mesh, -1)
-        kmax = 1 + float(np.max(np.sum(kh, axis=1), initial=0.0))   # peak of the stiffest mesh
-        wmax = math.sqrt(max(np.max(np.abs(np.linalg.eigvals(W))) * kmax, 1e-12))
+        P = np.asarray(P, dtype=float)
+        key = P[1:].tobytes()          # everything but Lambda: continuation in Lambda hits the cache
+        wmax = self._wmax.get(key)
+        if wmax is None:
+            s = self.layout.split(P)
+            W = np.array(s["W"], dtype=float)
+            kh = np.abs(np.array(s["kh"], dtype=float)).reshape(self.n_mesh, -1)
+            kmax = 1 + float(np.max(np.sum(kh, axis=1), initial=0.0))   # peak of the stiffest mesh
+            wmax = math.sqrt(max(np.max(np.abs(np.linalg.eigvals(W))) * kmax, 1e-12))
+            if len(self._wmax) > 64:
+                self._wmax.clear()
+            self._wmax[key] = wmax
         ratio = 0.3 * wmax / float(P[0])
         return 0 if ratio <= 1 else min(6, math.ceil(math.log2(ratio)))
 
