@@ -145,13 +145,9 @@ class Branch:
 
     # --- persistence ---------------------------------------------------------------------------
     def save(self, path) -> None:
-        from .io import atomic_write_bytes, atomic_write_text, npz_bytes
-        path = Path(path)
-        arrays = {k: v for k, v in {
-            "param": self.param, "x": self.x, "stable": self.stable, "multipliers": self.multipliers,
-            "liouville_error": self.liouville_error, "contact": self.contact,
-            "n_newton": self.n_newton, "ds": self.ds}.items() if v is not None}
-        atomic_write_bytes(path.with_suffix(".npz"), npz_bytes(arrays))
+        arrays = {"param": self.param, "x": self.x, "stable": self.stable, "multipliers": self.multipliers,
+                  "liouville_error": self.liouville_error, "contact": self.contact,
+                  "n_newton": self.n_newton, "ds": self.ds}
         meta = {"parameter": self.parameter, "n_mesh": self.n_mesh, "harmonics": self.harmonics,
                 "period_multiple": self.period_multiple, "ratio_den": self.ratio_den,
                 "status": self.status, "message": self.message, "meta": self.meta,
@@ -160,19 +156,32 @@ class Branch:
                                     "multiplier": None if s.multiplier is None else
                                     [float(np.real(s.multiplier)), float(np.imag(s.multiplier))],
                                     "located": s.located} for s in self.special_points]}
-        atomic_write_text(path.with_suffix(".json"), json.dumps(meta, indent=1, default=_jsonable))
+        _save_pair(path, arrays, meta)
 
     @classmethod
     def load(cls, path) -> "Branch":
-        path = Path(path)
-        meta = json.loads(path.with_suffix(".json").read_text())
-        with np.load(path.with_suffix(".npz")) as z:
-            arrays = {k: z[k] for k in z.files}
+        arrays, meta = _load_pair(path)
         sps = [SpecialPoint(kind=s["kind"], index=s["index"], param=s["param"], x=np.array(s["x"]),
                             rms=np.array(s["rms"]),
                             multiplier=None if s["multiplier"] is None else complex(*s["multiplier"]),
                             located=s["located"]) for s in meta.pop("special_points")]
         return cls(special_points=sps, **meta, **arrays)
+
+
+def _save_pair(path, arrays: dict, meta: dict) -> None:
+    """``path.npz`` (the arrays that are set; deterministic bytes) and ``path.json`` (metadata)."""
+    from .io import atomic_write_bytes, atomic_write_text, npz_bytes
+    path = Path(path)
+    atomic_write_bytes(path.with_suffix(".npz"), npz_bytes({k: v for k, v in arrays.items() if v is not None}))
+    atomic_write_text(path.with_suffix(".json"), json.dumps(meta, indent=1, default=_jsonable))
+
+
+def _load_pair(path):
+    path = Path(path)
+    meta = json.loads(path.with_suffix(".json").read_text())
+    with np.load(path.with_suffix(".npz")) as z:
+        arrays = {k: z[k] for k in z.files}
+    return arrays, meta
 
 
 def _jsonable(o):
@@ -203,19 +212,12 @@ class SweepResult:
 
     def save(self, path) -> None:
         """Arrays to ``path.npz`` (deterministic bytes), direction and status to ``path.json``."""
-        from .io import atomic_write_bytes, atomic_write_text, npz_bytes
-        path = Path(path)
-        arrays = {k: getattr(self, k) for k in self._ARRAYS if getattr(self, k) is not None}
-        atomic_write_bytes(path.with_suffix(".npz"), npz_bytes(arrays))
         meta = {"direction": self.direction, "meta": {k: v for k, v in self.meta.items() if k != "options"}}
-        atomic_write_text(path.with_suffix(".json"), json.dumps(meta, indent=1, default=_jsonable))
+        _save_pair(path, {k: getattr(self, k) for k in self._ARRAYS}, meta)
 
     @classmethod
     def load(cls, path) -> "SweepResult":
-        path = Path(path)
-        meta = json.loads(path.with_suffix(".json").read_text())
-        with np.load(path.with_suffix(".npz")) as z:
-            arrays = {k: z[k] for k in z.files}
+        arrays, meta = _load_pair(path)
         return cls(direction=meta["direction"], meta=meta.get("meta", {}), **arrays)
 
     def table(self) -> dict:
