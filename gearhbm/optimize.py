@@ -43,6 +43,7 @@ from .results import paper_rms
 RESPONSES = ("p1_rms", "p2_rms", "max", "weighted")
 MEASURES = ("peak", "average")
 HESSIANS = ("exact", "limited-memory")
+FORMULATIONS = ("grid", "peaks")
 _TINY = 1e-12          # inside sqrt(rms^2 + tiny): y stays differentiable at rest
 
 
@@ -112,8 +113,18 @@ class NlpOptions:
     x_radius: float = 2.0          # HB coefficients move at most trust_radius * x_radius
     max_outer: int = 8             # trust-region NLPs per start
     min_radius: float = 0.005
+    max_radius: float = 1.0        # the trust region grows (x2 per accepted step) up to this
+    formulation: str = "grid"      # "grid": HB at grid_points frequencies plus tracked peaks;
+                                   # "peaks": tracked peaks only (plus the two band ends)
+    peak_fraction: float = 0.5     # "peaks": track the peaks above this fraction of the largest
+    warm_ds_max: float = 0.3       # "peaks": coarse warm-start continuation (step, Newton tol)
+    warm_tol: float = 1e-7
+    verify_rounds: int = 3         # "peaks": verifications (with model corrections between them)
+    verify_tol: float = 0.003      # "peaks": accept when |verified - NLP| <= this * verified
 
     def __post_init__(self):
+        if self.formulation not in FORMULATIONS:
+            raise ConfigError("nlp.formulation", self.formulation, f"one of {list(FORMULATIONS)}")
         if not (isinstance(self.grid_points, int) and self.grid_points >= 2):
             raise ConfigError("nlp.grid_points", self.grid_points, "an integer >= 2")
         if self.hessian not in HESSIANS:
@@ -167,6 +178,7 @@ class WarmStart:
     peaks: list                      # [(row, x, Lambda, mu)]
     branch: object = None
     dropped: list = field(default_factory=list)   # grid frequencies without a stable solution
+    bias: list = field(default_factory=list)      # per peak: stable max near it - peak value (<= 0)
 
 
 @dataclass
@@ -307,11 +319,21 @@ class DesignProblem:
         return np.asarray(Jd).T @ mu
 
     # --- warm start -----------------------------------------------------------------------------
-    def continuation_at(self, d, progress=None):
-        """Branch over the continuation range at design d, with Floquet stability."""
-        from .continuation import continuation
+    def continuation_at(self, d, progress=None, coarse=False):
+        """Branch over the continuation range at design d, with Floquet stability.
+
+        coarse: the warm start of the "peaks" formulation, over the band only (plus 0.02 on
+        each side) with large steps; it only has to find the peaks and their stability.
+        """
+        from .continuation import ContinuationOptions, continuation
         lo, hi = self.cont_range
-        return continuation(self.hb, "Lambda", lo, hi, options=self.cont_options, stability=self.stability,
+        opts = self.cont_options
+        if coarse:
+            o = self.nlp_options
+            blo, bhi = self.objective.band
+            lo, hi = max(lo, blo - 0.05), min(hi, bhi + 0.02)
+            opts = ContinuationOptions(ds=0.05, ds_max=o.warm_ds_max, tol=o.warm_tol, locate=False, max_angle=30)
+        return continuation(self.hb, "Lambda", lo, hi, options=opts, stability=self.stability,
                             P0=self.P(d, lo), progress=progress)
 
     def grid(self) -> np.ndarray:
@@ -346,8 +368,9 @@ class DesignProblem:
         st = np.ones(len(lam), bool) if branch.stable is None else np.asarray(branch.stable, bool)
         near = lambda i: any(st[j] and abs(lam[j] - lam[i]) < 0.02 for j in range(max(i - 30, 0), i + 31)
                              if j < len(lam))
+        peaks_only = self.nlp_options.formulation == "peaks"   # coarse branch: keep unstable peaks
         cand = [i for i in range(1, len(lam) - 1) if y[i] >= y[i - 1] and y[i] >= y[i + 1]
-                and lo < lam[i] < hi and near(i)]
+                and lo < lam[i] < hi and (peaks_only or near(i))]
         cand.sort(key=lambda i: -y[i])
         keep = []
         for i in cand:
@@ -358,10 +381,11 @@ class DesignProblem:
     def warm_start(self, d, branch=None, progress=None) -> WarmStart:
         """Grid solutions on the max-response stable branch and the peaks, from a continuation."""
         d = np.asarray(d, dtype=float)
+        peaks_only = self.nlp_options.formulation == "peaks"
         if branch is None:
-            branch = self.continuation_at(d, progress=progress)
+            branch = self.continuation_at(d, progress=progress, coarse=peaks_only)
         lams, X, dropped = [], [], []
-        for lam in self.grid():
+        for lam in (self.objective.band if peaks_only else self.grid()):
             sols = self.branch_solutions(branch, d, lam)
             if not sols:
                 dropped.append(float(lam))     # no stable period-1 motion here: NI covers it
@@ -380,8 +404,41 @@ class DesignProblem:
                     lo, hi = self.objective.band
                     if abs(lam - lam0) < self.nlp_options.peak_window and lo <= lam <= hi:
                         peaks.append((row, x, lam, mu, lam0))
+        bias = self.peak_bias(branch, peaks) if peaks_only else [0.0] * len(peaks)
+        if peaks_only and peaks:
+            # Only the peaks that can set the max: the small ones stay far below it.
+            vals = [self.response(p[1])[0][p[0]] + b for p, b in zip(peaks, bias)]
+            keep = [k for k, v in enumerate(vals) if v >= self.nlp_options.peak_fraction * max(vals)]
+            peaks, bias = [peaks[k] for k in keep], [bias[k] for k in keep]
         return WarmStart(d=d, Lambdas=np.array(lams), X=np.array(X), peaks=peaks, branch=branch,
-                         dropped=dropped)
+                         dropped=dropped, bias=bias)
+
+    def peak_bias(self, branch, peaks, window: float | None = None) -> list:
+        """Per tracked peak: (largest stable y_row within +-window of it on the branch) - y_row(peak).
+
+        The peak system finds the maximum of y along the solution curve. Near a jump that maximum
+        lies past the point where the upper branch loses stability (a fold or, on this train, a
+        secondary bifurcation just before it), so it overestimates what a run-up meets. The
+        stable maximum nearby, measured on a continuation, corrects it: the NLP bounds
+        y_row(peak) + bias by s, and every verification refreshes the bias (an output-corrected
+        model in a trust region). 0 when the peak itself is stable or nothing stable is near.
+        """
+        if branch is None or branch.stable is None:
+            return [0.0] * len(peaks)
+        w = self.nlp_options.peak_window if window is None else window
+        lam = np.asarray(branch.param)
+        st = np.asarray(branch.stable, bool)
+        Y = np.array([self.response(x)[0] for x in branch.x])
+        out = []
+        for (row, x, lp, mu, *_ ) in peaks:
+            yp = float(self.response(x)[0][row])
+            near = int(np.argmin(np.abs(lam - lp) + np.max(np.abs(np.asarray(branch.x) - x), axis=1)))
+            if st[near]:                  # the peak is on a stable segment: exact, no correction
+                out.append(0.0)
+                continue
+            m = st & (np.abs(lam - lp) <= w)
+            out.append(min(float(np.max(Y[m, row])) - yp, 0.0) if m.any() else 0.0)
+        return out
 
     # --- the NLP --------------------------------------------------------------------------------
     def build_nlp(self, ws: WarmStart, radius: float | None = None):
@@ -408,7 +465,9 @@ class DesignProblem:
             w[0] = w[-1] = 0.5 / max(N - 1, 1)
             f = ca.dot(ca.DM(w), Y[0, :].T)
         Z, z0, zlb, zub = [], [], [], []
+        bias = list(ws.bias) + [0.0] * (len(ws.peaks) - len(ws.bias))
         for (row, x, lam, mu, lam0) in ws.peaks:
+            c = float(bias[len(Z)])
             z = ca.MX.sym(f"peak{len(Z)}", 2 * n + 1)
             Z.append(z)
             F = self.peak_equations(z, d, row)
@@ -417,7 +476,7 @@ class DesignProblem:
             ubg.append(np.zeros(F.numel()))
             yp, rp = self._responses(z[:n])
             if obj.measure == "peak":
-                g.append(yp[row] - s)
+                g.append(yp[row] + c - s)
                 lbg.append([-np.inf])
                 ubg.append([0.0])
             z0.append(np.concatenate([x, [lam], mu]))
@@ -444,7 +503,7 @@ class DesignProblem:
                 zlb[k][:n] = x - step
                 zub[k][:n] = x + step
         y0 = max([float(np.max(self.response(x)[0])) for x in ws.X] +
-                 [float(self.response(p[1])[0][p[0]]) for p in ws.peaks])
+                 [float(self.response(p[1])[0][p[0]]) + c for p, c in zip(ws.peaks, bias)])
         w = ca.vertcat(d, s, ca.vec(X), *Z)
         x0 = np.concatenate([ws.d, [y0], ws.X.ravel()] + z0)     # vec(X) stacks the x_k
         lbx = np.concatenate([dlo, [0.0], xlo] + zlb)
@@ -518,10 +577,10 @@ class DesignProblem:
             moved = np.max(np.abs(res.d - ws.d) / (hi - lo)) if self.space.n else 0.0
             best = res
             ws = WarmStart(d=res.d, Lambdas=res.grid, X=res.X,
-                           peaks=[(p[0], p[1], p[2], p[3], p[2]) for p in res.peaks])
+                           peaks=[(p[0], p[1], p[2], p[3], p[2]) for p in res.peaks], bias=ws.bias)
             if moved < 0.5 * radius:      # the optimum is inside the box: converged
                 break
-            radius = min(2 * radius, 1.0)
+            radius = min(2 * radius, o.max_radius)
         if best is None:
             best = res
         best.iterations, best.wall_time = total_iter, time.perf_counter() - t0
@@ -547,7 +606,7 @@ class Verification:
                 "unstable_fraction": self.unstable_fraction}
 
 
-def verify_design(problem: DesignProblem, d, ni=None, progress=None) -> Verification:
+def verify_design(problem: DesignProblem, d, ni=None, progress=None, branch=None) -> Verification:
     """Honest objective of design d: continuation with Floquet stability, and NI sweeps.
 
     ``problem`` should be built on the exact model (the NLP's may be smoothed). ``ni`` is a
@@ -558,7 +617,7 @@ def verify_design(problem: DesignProblem, d, ni=None, progress=None) -> Verifica
     obj = problem.objective
     lo, hi = obj.band
     d = np.asarray(d, dtype=float)
-    br = problem.continuation_at(d)
+    br = problem.continuation_at(d) if branch is None else branch   # branch: reuse a verification
     lam = np.asarray(br.param)
     inb = (lam >= lo) & (lam <= hi)
     st = np.asarray(br.stable, bool) if br.stable is not None else np.ones(len(lam), bool)

@@ -32,7 +32,7 @@ import numpy as np
 
 from .config import StudyConfig, _check_keys, _number, _integer, _string, _table, build_model
 from .design import CONTACT_RATIO, DesignSpace, DesignVariable, design_from_baseline
-from .errors import ConfigError
+from .errors import ConfigError, ConvergenceError
 from .io import read_csv, sha256_file, sha256_text, write_json, write_rows_csv, atomic_write_bytes
 from .optimize import (DesignProblem, MEASURES, NlpOptions, Objective, RESPONSES, response_rows,
                        verify_design)
@@ -219,6 +219,49 @@ def run_grid(study, exact, directory, h, show):
     return rows
 
 
+def _verify_and_correct(study, prob, exact, rows, names, h, directory, branches, show):
+    """Verify the best NLP optimum; while the verified peak and the NLP's disagree, correct the model.
+
+    A round: exact continuation with Floquet at the candidate (the honest HBM objective); if it
+    differs from the NLP value by more than nlp.verify_tol (relative), the peaks and their
+    stability biases are re-taken from that verified branch and the NLP is solved again from
+    there (trust region), and the new candidate is verified. At most nlp.verify_rounds
+    verifications. Every row is recorded (stage verify / correct) with its HB evaluations.
+    """
+    o = study.nlp
+    cand = [r for r in rows if int(r["nlp_success"])] or rows
+    r = min(cand, key=lambda r: float(r["nlp_objective"]))
+    d, nlp_val, src = np.array([float(r[n]) for n in names]), float(r["nlp_objective"]), int(r["start"])
+    for k in range(o.verify_rounds):
+        c0, e0, t0 = prob.counter.total, exact.counter.total, time.perf_counter()
+        ver = verify_design(exact, d)
+        branches[tuple(np.round(d, 12))] = ver.branch
+        rows.append({"config_hash": h, "stage": f"verify{k}", "start": src, **_design_cols("start_", names, d),
+                     **_design_cols("", names, d), "nlp_objective": nlp_val, "nlp_status": "", "nlp_success": 1,
+                     "nlp_iterations": 0, "n_peaks": 0, "verified_hbm_stable": ver.hbm_stable,
+                     "unstable_fraction": ver.unstable_fraction,
+                     "hb_evaluations": prob.counter.total - c0 + exact.counter.total - e0,
+                     "wall_time_s": round(time.perf_counter() - t0, 2)})
+        write_rows_csv(directory / TRIED, rows)
+        log(f"verify {k}: {np.round(d, 5).tolist()}: NLP {nlp_val:.5f}, verified (HBM) {ver.hbm_stable:.5f}", show)
+        if not np.isfinite(ver.hbm_stable) or abs(ver.hbm_stable - nlp_val) <= o.verify_tol * ver.hbm_stable \
+                or k == o.verify_rounds - 1:
+            break
+        c0, t0 = prob.counter.total, time.perf_counter()
+        ws = prob.warm_start(d, branch=ver.branch)       # peaks and biases of the verified branch
+        res = prob.optimize_from(ws, log=lambda m: log(m, show))
+        rows.append({"config_hash": h, "stage": f"correct{k}", "start": src, **_design_cols("start_", names, d),
+                     **_design_cols("", names, res.d), "nlp_objective": res.objective, "nlp_status": res.status,
+                     "nlp_success": int(res.success), "nlp_iterations": res.iterations, "n_peaks": len(ws.peaks),
+                     "verified_hbm_stable": np.nan, "unstable_fraction": np.nan,
+                     "hb_evaluations": prob.counter.total - c0, "wall_time_s": round(time.perf_counter() - t0, 2)})
+        write_rows_csv(directory / TRIED, rows)
+        if not res.success:
+            break
+        d, nlp_val = res.d, res.objective
+    return rows
+
+
 def run_optimization(directory, force: bool = False, progress: bool = True) -> dict:
     """Run an optimization study folder; returns its manifest (also written to manifest.json)."""
     from .study import environment, _now
@@ -229,7 +272,10 @@ def run_optimization(directory, force: bool = False, progress: bool = True) -> d
     names = [v.name for v in study.variables]
     nlp_prob = study.problem(smoothing=study.nlp.smoothing)
     exact = study.problem()
+    peaks_only = study.nlp.formulation == "peaks"
     rows = [] if force else _recorded(directory, h, TRIED)
+    if peaks_only:      # the verify/correct rounds are redone on a resume; the starts are not
+        rows = [r for r in rows if str(r.get("stage", "start")) == "start"]
     done = {int(r["start"]) for r in rows}
     for j, d0 in enumerate(study.starts):
         if j in done:
@@ -239,21 +285,32 @@ def run_optimization(directory, force: bool = False, progress: bool = True) -> d
         c0, e0, t0 = nlp_prob.counter.total, exact.counter.total, time.perf_counter()
         ws = nlp_prob.warm_start(d0)
         res = nlp_prob.optimize_from(ws, log=lambda m: log(m, progress))
-        ver = verify_design(exact, res.d)
-        rows.append({"config_hash": h, "start": j, **_design_cols("start_", names, d0),
+        # "peaks": only the most promising NLP optimum is verified (below); "grid": every one.
+        ver = None if peaks_only else verify_design(exact, res.d)
+        rows.append({"config_hash": h, "stage": "start", "start": j, **_design_cols("start_", names, d0),
                      **_design_cols("", names, res.d), "nlp_objective": res.objective,
                      "nlp_status": res.status, "nlp_success": int(res.success), "nlp_iterations": res.iterations,
-                     "verified_hbm_stable": ver.hbm_stable, "unstable_fraction": ver.unstable_fraction,
+                     "n_peaks": len(ws.peaks),
+                     "verified_hbm_stable": np.nan if ver is None else ver.hbm_stable,
+                     "unstable_fraction": np.nan if ver is None else ver.unstable_fraction,
                      "hb_evaluations": nlp_prob.counter.total - c0 + exact.counter.total - e0,
                      "wall_time_s": round(time.perf_counter() - t0, 2)})
         write_rows_csv(directory / TRIED, rows)     # written as it goes: audit and resume
-        log(f"start {j}: NLP {res.objective:.5f} ({res.status}), verified (HBM) {ver.hbm_stable:.5f}", progress)
-    best = min(rows, key=lambda r: np.inf if np.isnan(float(r["verified_hbm_stable"])) else float(r["verified_hbm_stable"]))
+        log(f"start {j}: NLP {res.objective:.5f} ({res.status})"
+            + ("" if ver is None else f", verified (HBM) {ver.hbm_stable:.5f}"), progress)
+    branches = {}
+    if peaks_only:
+        rows = _verify_and_correct(study, nlp_prob, exact, rows, names, h, directory, branches, progress)
+    ok = [r for r in rows if not np.isnan(float(r["verified_hbm_stable"]))]
+    if not ok:
+        raise ConvergenceError("no NLP optimum could be verified (every continuation left the band)")
+    best = min(ok, key=lambda r: float(r["verified_hbm_stable"]))
     d_best = np.array([float(best[n]) for n in names])
     d_base = np.array([v.initial for v in study.variables])
     log("verifying the baseline and the optimum (continuation + NI up/down)", progress)
     e0 = exact.counter.total
-    v_best = verify_design(exact, d_best, ni=study.base.ni)
+    key = tuple(np.round(d_best, 12))
+    v_best = verify_design(exact, d_best, ni=study.base.ni, branch=branches.get(key))
     cost_final = exact.counter.total - e0
     v_base = verify_design(exact, d_base, ni=study.base.ni)
     resp = response_rows("baseline", v_base, study.objective) + response_rows("optimum", v_best, study.objective)
@@ -271,7 +328,11 @@ def run_optimization(directory, force: bool = False, progress: bool = True) -> d
         summary["grid"] = {"points": len(grid_rows), "best_objective": float(g_best["objective"]),
                            study.grid[0]: float(g_best[study.grid[0]]), "hb_evaluations": grid_cost,
                            "optimizer_vs_grid_objective": v_best.objective / float(g_best["objective"]) - 1,
+                           "optimizer_hbm_vs_grid_objective": v_best.hbm_stable / float(g_best["objective"]) - 1,
                            "optimizer_vs_grid_cost": opt_cost / grid_cost}
+        log(f"optimizer: verified peak {v_best.objective:.5f} (HBM {v_best.hbm_stable:.5f}), "
+            f"{opt_cost} HB evaluations; grid best {float(g_best['objective']):.5f}, {grid_cost} HB evaluations; "
+            f"ratio {opt_cost / grid_cost:.3f}", progress)
     write_json(directory / "results/summary.json", summary)
     _figures(directory, study, resp, summary)
     outs = [p for p in ("results/designs_tried.csv", "results/response_before_after.csv", "results/grid.csv",

@@ -238,3 +238,44 @@ def test_repository_optimization_studies_validate():
     for d in dirs:
         st = load_optimization(d)
         assert st.objective.band == (0.5, 1.7)
+
+
+# --- the "peaks" formulation -----------------------------------------------------------------------
+def test_peak_system_solution_is_a_local_max_along_the_branch():
+    # The resonance peak of the softening jump: the curve's maximum sits near the fold.
+    prob = impact_problem(smoothing=0.05)
+    prob.nlp_options = NlpOptions(formulation="peaks")
+    d = np.array([0.2, 0.05])
+    br = prob.continuation_at(d)
+    i = prob.branch_peaks(br, 0)[0]
+    x, lam, mu = prob.solve_peak(d, 0, np.asarray(br.x[i]), float(br.param[i]))
+    assert np.max(np.abs(prob.hb.residual(x, prob.P(d, lam)))) < 1e-9
+    yp = prob.response(x)[0][0]
+    y = np.array([prob.response(xb)[0][0] for xb in br.x[max(i - 5, 0): i + 6]])
+    assert yp >= y.max() - 1e-12 and yp - y.max() < 1e-2 * yp   # the sampled maximum, refined
+
+
+def test_peaks_formulation_finds_the_known_optimum_with_peaks_only():
+    prob = linear_problem(formulation="peaks", trust_radius=0.5)
+    ws = prob.warm_start(np.array([0.1]))
+    assert len(ws.peaks) == 1 and len(ws.Lambdas) == 2 and ws.bias == [0.0]   # band ends only
+    res = prob.optimize_from(ws)
+    assert res.success and res.stats["points"] == 3
+    assert np.isclose(res.d[0], 0.2, atol=1e-6)
+    assert np.isclose(res.objective, linear_peak(0.2), rtol=1e-6)
+
+
+def test_peak_bias_is_the_stable_max_near_an_unstable_peak():
+    prob = impact_problem(smoothing=0.05, band=(0.6, 1.2))
+    prob.nlp_options = NlpOptions(formulation="peaks", peak_window=0.1, warm_ds_max=0.05)
+    d = np.array([0.2, 0.05])
+    ws = prob.warm_start(d)
+    assert ws.peaks and len(ws.bias) == len(ws.peaks)
+    br = ws.branch
+    lam, st = np.asarray(br.param), np.asarray(br.stable, bool)
+    y = np.array([prob.response(x)[0][0] for x in br.x])
+    for (row, x, lp, mu, _), b in zip(ws.peaks, ws.bias):
+        assert b <= 0
+        m = st & (np.abs(lam - lp) <= 0.1)
+        assert b == 0 or (m.any() and np.isclose(prob.response(x)[0][0] + b, y[m].max()))
+    assert any(b < 0 for b in ws.bias)        # the jump's peak lies past the stable end
