@@ -791,8 +791,10 @@ def draw_maps(cfg, directory: Path, rows: list[dict]) -> list[str]:
     figs = {}
     if mp.x is not None and done:
         design = (mp.design[mp.x], mp.design[mp.y]) if mp.x in mp.design and mp.y in mp.design else None
+        # A branch that ended early (max_steps, step_too_small) only bounds its numbers: grey.
+        whole = [r for r in done if r["solver_status"] == "completed"]
         for q in mp.quantities:
-            xs, ys, Z = grid_of(rows, mp.x, mp.y, q)
+            xs, ys, Z = grid_of(whole, mp.x, mp.y, q)
             figs[f"map_{q}"] = plotting.figure_heat_map(
                 xs, ys, Z, plotting.parameter_label(mp.x, mp.labels), plotting.parameter_label(mp.y, mp.labels),
                 plotting.quantity_label(q), design=design, title=cfg.study.name)

@@ -515,13 +515,16 @@ def figure_heat_map(xs, ys, Z, x_label: str, y_label: str, value_label: str, des
     import matplotlib
     fig = Figure(figsize=(5.6, 4.4))
     ax = fig.add_subplot(1, 1, 1)
-    cmap = matplotlib.colormaps["viridis"].with_extremes(bad="0.85")     # grey: a failed case
+    cmap = matplotlib.colormaps["viridis"].with_extremes(bad="0.85")     # grey: failed or incomplete
     mesh = ax.pcolormesh(_edges(xs), _edges(ys), np.ma.masked_invalid(Z), cmap=cmap, shading="flat")
     fig.colorbar(mesh, ax=ax, label=value_label)
     ax.set_xlabel(x_label)
     ax.set_ylabel(y_label)
     if design is not None:
         _mark_design(ax, *design)
+    if np.isnan(Z).any():
+        ax.text(0.01, -0.13, "grey: case failed or its branch ended early (see summary.csv)", fontsize=6,
+                transform=ax.transAxes, va="top")
     if title:
         ax.set_title(title, fontsize=9)
     fig.tight_layout()
