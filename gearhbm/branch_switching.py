@@ -429,6 +429,7 @@ def subharmonic_branches(model, period1_branch: Branch, *, harmonics: int = 18, 
     if bounds is None:
         bounds = (float(np.min(period1_branch.param)), float(np.max(period1_branch.param)))
     out: list[Branch] = []
+    failed: list[dict] = []                   # switches that could not be made, and why
     done: list[tuple[int, float]] = []        # (period, param) of the switches made
     frontier = [period1_branch]
     for level in range(1, depth + 1):
@@ -447,11 +448,21 @@ def subharmonic_branches(model, period1_branch: Branch, *, harmonics: int = 18, 
                     continue
                 if progress is not None:
                     progress(f"period {m2} from the doubling at {parent.parameter} = {sp.param:.5g}")
-                br, _ = switch_at_period_doubling(model, sp, harmonics=R, time_points=Q, bounds=bounds,
-                                                  period_multiple=parent.period_multiple,
-                                                  parameter=parent.parameter, both=both, options=options,
-                                                  stability=stability, check_floquet=check_floquet)
+                try:
+                    br, _ = switch_at_period_doubling(model, sp, harmonics=R, time_points=Q, bounds=bounds,
+                                                      period_multiple=parent.period_multiple,
+                                                      parameter=parent.parameter, both=both, options=options,
+                                                      stability=stability, check_floquet=check_floquet)
+                except (ConvergenceError, ContinuationError, np.linalg.LinAlgError) as err:
+                    # One doubling that cannot be switched (e.g. on top of a fold) must not cost
+                    # the others: record it and go on.
+                    failed.append({"period": m2, "param": float(sp.param), "error": f"{type(err).__name__}: {err}"})
+                    if progress is not None:
+                        progress(f"  switch failed: {err}")
+                    done.append((m2, sp.param))
+                    continue
                 br.meta["level"] = level
+                br.meta["failed_switches"] = failed
                 done.append((m2, sp.param))
                 new.append(br)
         out += new

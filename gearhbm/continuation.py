@@ -254,6 +254,7 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
 
     rows = _Rows(hb, prob, floq)
     rows.add(y, J, 0, 0.0)
+    y_first, t_first, travelled = y.copy(), t.copy(), 0.0
     special = []
     ds = opts.ds
     status, message = "completed", ""
@@ -296,7 +297,13 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
                 break
             special += rows.detect(y, t, J, y_new, t_new, J_new, correct, opts, ds)
             rows.add(y_new, J_new, nit, ds)
+            travelled += float(np.linalg.norm(y_new - y))
+            closed = _passes_start(y, y_new, y_first, t_first, t_new, travelled)
             y, t, J = y_new, t_new, J_new
+            if closed:
+                status = "closed_loop"
+                message = f"the branch closed on itself after {rows.n} points (a loop or an isola)"
+                break
             # Behind the start: with the default tangent the branch turned back; with a given
             # tangent (branch switching) it may go either way, so allow one range length.
             behind = 1e-6 * max(1.0, abs(start)) if tangent is None else abs(stop - start)
@@ -313,6 +320,21 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
         br = rows.branch(parameter, special, "interrupted", "interrupted by the user", t0)
         raise ContinuationInterrupted(br) from None
     return rows.branch(parameter, special, status, message, t0)
+
+
+def _passes_start(y_a, y_b, y_first, t_first, t_b, travelled) -> bool:
+    """True when the step a -> b runs through the first point again in the first direction.
+
+    A closed branch (a period-2 loop between two period doublings, an isola) would otherwise be
+    traced again and again until max_steps.
+    """
+    seg = y_b - y_a
+    L2 = float(seg @ seg)
+    if L2 == 0 or travelled < 8 * L2 ** 0.5:
+        return False
+    s = min(1.0, max(0.0, float((y_first - y_a) @ seg) / L2))
+    dist = float(np.linalg.norm(y_a + s * seg - y_first))
+    return dist < 0.25 * L2 ** 0.5 and float(t_b @ t_first) > 0.5
 
 
 def _land(prob, y, t, y_over, target, opts):
