@@ -1,0 +1,117 @@
+"""The single gear pair with parametric stiffness, by gearhbm and by an established HB code.
+
+    p'' + 0.1 p' + (1 + 0.2 cos(W t)) g(p) = 0.1,   g = dead zone of half backlash 1,
+    W from 0.5 to 3, 15 harmonics.
+
+    python benchmarks/bench_gear_pair_hb.py [--other-python PATH]
+
+gearhbm: pseudo-arclength continuation in W through the folds, Floquet stability at every point
+(and once without). The other code: mousai 0.3.1 (PyPI, J. Slater; `hb_time`, time-domain HB
+with scipy's newton_krylov, second-order form, no continuation), stepped over a W grid of 0.01
+with each solution the start of the next. pyvib is not on PyPI and NLvib is MATLAB, so neither
+could be run. mousai is run in the interpreter given by --other-python (default: a `python`
+that can import it, e.g. a venv made with `pip install mousai scipy`), because it pins its own
+numpy/scipy. Agreement: the rms of harmonics 1..3 at each mousai point against the nearest
+gearhbm branch point within 0.005 in W.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+import gearhbm
+from gearhbm.continuation import ContinuationOptions, continuation
+from gearhbm.floquet import FloquetOptions
+from gearhbm.hbm import HarmonicBalance
+from gearhbm.params import ModelParams
+
+R, W0, W1 = 15, 0.5, 3.0
+
+MOUSAI = r"""
+import json, sys, time, warnings
+import numpy as np, scipy, mousai as ms
+warnings.simplefilter("ignore")
+R, W = %d, np.round(np.arange(%r, %r + 1e-9, 0.01), 6)
+def g(x):
+    return np.where(x > 1, x - 1, np.where(x < -1, x + 1, 0.0))
+def f(x, v, params):
+    t, w = params["cur_time"], params["omega"]
+    return np.array([[float(-0.1 * v[0] - (1 + 0.2 * np.cos(w * t)) * g(x[0]) + 0.1)]])   # a column
+x0 = np.full((1, 2 * R + 1), 1.1)
+out = []
+t0 = time.perf_counter()
+for w in W:
+    try:
+        t, x, e, amps, ph = ms.hb_time(f, x0, omega=w, num_harmonics=R, eqform="second_order")
+        ok = bool(np.all(np.isfinite(x))) and float(np.max(np.abs(e))) < 1e-6
+    except Exception:
+        ok = False
+    if ok:
+        X = np.fft.rfft(x[0]) / x.shape[1] * 2
+        out.append([float(w), float(np.sqrt(np.sum(np.abs(X[1:4]) ** 2)))])
+        x0 = x
+print(json.dumps({"seconds": time.perf_counter() - t0, "tried": len(W), "points": out,
+                  "versions": {"mousai": getattr(ms, "__version__", "?"), "numpy": np.__version__,
+                               "scipy": scipy.__version__, "python": sys.version.split()[0]}}))
+""" % (R, W0, W1)
+
+
+def ours(stability: bool):
+    p = ModelParams(stiffness=[[1.0]], damping=[[0.1]], force=[0.1], backlash=[1.0],
+                    mesh_stiffness=[[[0.2, 0.0]]])
+    hb = HarmonicBalance(gearhbm.GearTrainModel(p, smoothing=0.0), harmonics=R, time_points=256)
+    kw = dict(options=ContinuationOptions(ds=0.01), stability=FloquetOptions() if stability else None)
+    continuation(hb, "Lambda", W0, W0 + 0.05, **kw)                # build and compile once
+    t0 = time.perf_counter()
+    br = continuation(hb, "Lambda", W0, W1, **kw)
+    return br, time.perf_counter() - t0
+
+
+def find_other_python(given: str | None) -> str | None:
+    for py in ([given] if given else []) + ["/tmp/hbvenv/bin/python", shutil.which("python3") or ""]:
+        if py and subprocess.run([py, "-c", "import mousai"], capture_output=True).returncode == 0:
+            return py
+    return None
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--other-python", default=None, help="interpreter that can import mousai")
+    a = ap.parse_args()
+    br, t = ours(True)
+    br0, t0 = ours(False)
+    tab = br.table(3)
+    print(f"gearhbm {gearhbm.__version__}: R = {R}, Q = 256, exact dead zone, continuation W = {W0}..{W1}")
+    print(f"  with Floquet stability: {len(br)} points in {t:.2f} s = {1e3 * t / len(br):.2f} ms/point, "
+          f"{len(br.special_points)} special points ({', '.join(sorted({s.kind for s in br.special_points}))})")
+    print(f"  without stability:      {len(br0)} points in {t0:.2f} s = {1e3 * t0 / len(br0):.2f} ms/point")
+    py = find_other_python(a.other_python)
+    if py is None:
+        print("mousai: not importable by any interpreter found (pip install mousai scipy in a venv, then "
+              "--other-python); pyvib is not on PyPI and NLvib is MATLAB: no other HB code was run")
+        return
+    res = json.loads(subprocess.run([py, "-c", MOUSAI], capture_output=True, text=True, check=True).stdout)
+    pts = np.array(res["points"]) if res["points"] else np.zeros((0, 2))
+    print(f"mousai {res['versions']['mousai']} (numpy {res['versions']['numpy']}, scipy {res['versions']['scipy']}, "
+          f"python {res['versions']['python']}; run as {py}): hb_time, {R} harmonics, W step 0.01")
+    print(f"  {len(pts)} of {res['tried']} points converged in {res['seconds']:.2f} s = "
+          f"{1e3 * res['seconds'] / max(1, res['tried']):.1f} ms/point tried")
+    lam, rms = np.asarray(tab["Lambda"]), np.asarray(tab["p1_rms"])
+    diffs = []
+    for w, r in pts:
+        near = np.abs(lam - w) < 0.005
+        if near.any():
+            diffs.append(np.min(np.abs(rms[near] - r)) / max(r, 1e-12))
+    if diffs:
+        print(f"  rms against the nearest gearhbm point: median {np.median(diffs):.2e}, max {np.max(diffs):.2e} (relative)")
+    print(f"time per point, mousai / gearhbm (with stability): {res['seconds'] / max(1, res['tried']) / (t / len(br)):.1f}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
