@@ -497,9 +497,9 @@ def run_tasks(tasks, directory: Path, stages: dict, old: dict, save, executor: E
         for fut in executor.as_completed(futures):
             _record(fut, futures[fut], directory, stages, failed, counter, progress)
             seen.add(fut)
-            save()
             if on_record is not None:
                 on_record(futures[fut].stage)
+            save()                  # one manifest write per case: it is large for big grids
     except KeyboardInterrupt:
         _harvest(futures, seen, directory, stages, failed, counter, progress)
         executor.shutdown(cancel=True)
@@ -677,7 +677,6 @@ def run_parallel_study(cfg, only=None, force=False, progress=True, throw=False, 
         def on_record(stage):
             table.update(stage)
             stages["summary"] = {"status": "completed", "outputs": S._digests(directory, table.write())}
-            save()
     own = executor is None
     ex = make_executor(jobs) if own else executor
     try:
@@ -687,6 +686,7 @@ def run_parallel_study(cfg, only=None, force=False, progress=True, throw=False, 
             failed += run_tasks(phase, directory, stages, old_stages, save, ex, force, progress, on_record)
         if table is not None:
             on_record(None)                     # every row, also when nothing ran
+            save()
         if figures and cfg.figures.enabled:
             failed += _figures_stage(cfg, directory, tasks, stages, old_stages, save, force, progress, table)
     except KeyboardInterrupt:
