@@ -228,9 +228,21 @@ def _verify_and_correct(study, prob, exact, rows, names, h, directory, branches,
     there (trust region), and the new candidate is verified. At most nlp.verify_rounds
     verifications. Every row is recorded (stage verify / correct) with its HB evaluations.
     """
+    cand = sorted([r for r in rows if int(r["nlp_success"])] or rows, key=lambda r: float(r["nlp_objective"]))
+    best = np.inf
+    for r in cand:
+        # Candidates in the order of their NLP value, until none can beat the best verified one
+        # (an NLP value is optimistic only where the model misses a peak, which verification shows).
+        if float(r["nlp_objective"]) >= best:
+            break
+        rows = _verify_chain(study, prob, exact, rows, names, h, directory, branches, show, r)
+        ver = [float(x["verified_hbm_stable"]) for x in rows if str(x["stage"]).startswith("verify")]
+        best = min([v for v in ver if np.isfinite(v)] + [np.inf])
+    return rows
+
+
+def _verify_chain(study, prob, exact, rows, names, h, directory, branches, show, r):
     o = study.nlp
-    cand = [r for r in rows if int(r["nlp_success"])] or rows
-    r = min(cand, key=lambda r: float(r["nlp_objective"]))
     d, nlp_val, src = np.array([float(r[n]) for n in names]), float(r["nlp_objective"]), int(r["start"])
     for k in range(o.verify_rounds):
         c0, e0, t0 = prob.counter.total, exact.counter.total, time.perf_counter()
