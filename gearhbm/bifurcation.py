@@ -204,6 +204,22 @@ def merged_tables(cfg, directory: Path) -> tuple[dict, dict]:
     return cat(per, "Lambda"), cat(pts, "Lambda")
 
 
+def _overlay_branches(cfg, directory: Path) -> dict:
+    """The start branch and the period-2 (4, ...) branches switched from its period doublings
+    inside the diagram's range, as Poincare values p(t = k T) (issue: overlay on Fig. 12)."""
+    from .branch_switching import subharmonic_branches
+    from .config import build_model
+    from .results import Branch
+    from .subharmonic_plots import poincare_table
+    bif = cfg.bifurcation
+    model = build_model(cfg)
+    p1 = Branch.load(directory / RESULTS / "branch")
+    subs = subharmonic_branches(model, p1, harmonics=bif.overlay_harmonics, time_points=bif.overlay_time_points,
+                                depth=bif.overlay_depth, bounds=(bif.start, bif.stop),
+                                stability=cfg.stability.make_options(), both=False)
+    return poincare_table([p1] + [b for b in subs if len(b) > 1])
+
+
 def draw_bifurcation_figures(cfg, directory: Path) -> list[str]:
     """Merge the chunks into results/bifurcation.csv and poincare.csv; draw Fig. 12."""
     from . import plotting
@@ -212,7 +228,13 @@ def draw_bifurcation_figures(cfg, directory: Path) -> list[str]:
     outs = [f"{RESULTS}/bifurcation.csv", f"{RESULTS}/poincare.csv"]
     write_csv(directory / outs[0], periods)
     write_csv(directory / outs[1], points)
-    fig = plotting.figure_bifurcation(periods, points, panels=cfg.bifurcation.panels, title=cfg.study.name)
+    overlay = None
+    bif = cfg.bifurcation
+    if bif.overlay_depth > 0 and (directory / RESULTS / "branch.npz").is_file():
+        overlay = _overlay_branches(cfg, directory)
+        write_csv(directory / RESULTS / "overlay_branches.csv", overlay)
+        outs.append(f"{RESULTS}/overlay_branches.csv")
+    fig = plotting.figure_bifurcation(periods, points, panels=bif.panels, title=cfg.study.name, overlay=overlay)
     rel = f"figures/{cfg.figures.names.get('bifurcation', 'bifurcation')}.{cfg.figures.format}"
     atomic_write_bytes(directory / rel, plotting.figure_bytes(fig, cfg.figures.format, cfg.figures.dpi))
     return outs + [rel]

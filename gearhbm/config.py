@@ -877,9 +877,13 @@ class BifurcationSection:
     rtol: float = 1e-9
     atol: float = 1e-11
     panels: tuple = ()
+    overlay_depth: int = 0            # 1: overlay the period-2 HB branches; 2: also period 4; ...
+    overlay_harmonics: int = 12       # R of the period-2 overlay HB (orders of Lambda/2)
+    overlay_time_points: int = 1024
 
     KEYS = ("start", "stop", "step", "direction", "start_from", "chunks", "transient_periods", "points",
-            "max_period", "period_tol", "rtol", "atol", "panels")
+            "max_period", "period_tol", "rtol", "atol", "panels", "overlay_depth", "overlay_harmonics",
+            "overlay_time_points")
 
     @classmethod
     def from_dict(cls, d: dict) -> "BifurcationSection":
@@ -908,9 +912,20 @@ class BifurcationSection:
                   period_tol=_number("bifurcation.period_tol", d.get("period_tol", cls.period_tol), gt=0, lt=1),
                   rtol=_number("bifurcation.rtol", d.get("rtol", cls.rtol), gt=0),
                   atol=_number("bifurcation.atol", d.get("atol", cls.atol), gt=0),
-                  panels=_panels(d.get("panels", []), start, stop))
+                  panels=_panels(d.get("panels", []), start, stop),
+                  overlay_depth=_integer("bifurcation.overlay_depth", d.get("overlay_depth", 0), ge=0, le=3),
+                  overlay_harmonics=_integer("bifurcation.overlay_harmonics",
+                                             d.get("overlay_harmonics", cls.overlay_harmonics), ge=2, le=400),
+                  overlay_time_points=_integer("bifurcation.overlay_time_points",
+                                               d.get("overlay_time_points", cls.overlay_time_points), ge=8))
         if out.rtol > 1e-3:
             raise ConfigError("bifurcation.rtol", out.rtol, "a number in (0, 1e-3]")
+        if out.overlay_time_points < 2 * out.overlay_harmonics + 1 or out.overlay_time_points % 2:
+            raise ConfigError("bifurcation.overlay_time_points", out.overlay_time_points,
+                              f"an even integer >= 2 overlay_harmonics + 1 = {2 * out.overlay_harmonics + 1}")
+        if out.overlay_depth and out.start_from != "hbm_upper":
+            raise ConfigError("bifurcation.overlay_depth", out.overlay_depth,
+                              '0 unless start_from = "hbm_upper" (the overlay switches from that branch)')
         if out.chunks > 1 and out.start_from != "hbm_upper":
             raise ConfigError("bifurcation.chunks", out.chunks,
                               '1 unless start_from = "hbm_upper" (each chunk needs its own start state)')

@@ -457,13 +457,21 @@ def plot_bifurcation(periods, points, ax=None, y: str = "p1", xlim=None, labels:
     return ax
 
 
-def figure_bifurcation(periods, points, panels=(), y: str = "p1", title: str = "") -> Figure:
-    """Fig. 12: one panel per Lambda range in `panels` (default: the whole range)."""
+def figure_bifurcation(periods, points, panels=(), y: str = "p1", title: str = "", overlay=None) -> Figure:
+    """Fig. 12: one panel per Lambda range in `panels` (default: the whole range).
+
+    overlay : optional table of HB branch Poincare values (subharmonic_plots.poincare_table).
+    """
     lam = np.asarray(periods["Lambda"], float)
     panels = list(panels) or [(float(lam.min()), float(lam.max()))]
     fig, axes = _figure(len(panels), width=6.5, height=2.8)
     for ax, (lo, hi) in zip(axes, panels):
         plot_bifurcation(periods, points, ax=ax, y=y, xlim=(lo, hi))
+        if overlay is not None:
+            from .subharmonic_plots import plot_poincare_branches
+            ylim = ax.get_ylim()
+            plot_poincare_branches(overlay, ax, y=y)
+            ax.set_ylim(*ylim)     # the NI points set the scale; branches outside it are clipped
         ax.set_xlim(lo, hi)
     _finish(fig, axes, None, ylim0=False)
     if title:

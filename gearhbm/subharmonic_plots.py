@@ -87,3 +87,52 @@ def figure_subharmonic(period1_branch, branches, sweeps=(), ys=("p1_rms", "p2_rm
         fig.legend(list(uniq.values()), list(uniq.keys()), loc="outside lower center", ncol=3, fontsize=7,
                    frameon=False)
     return fig
+
+
+def poincare_table(branches) -> dict:
+    """Long table of the stroboscopic values p_l(t = k T), k = 0..m-1, of HB branches of any period m.
+
+    T = 2 pi q / Lambda is the excitation period, so on the period-m fundamental tau = w0 t these
+    are tau = 2 pi k / m: the same section the NI bifurcation diagram samples (t = k T from t = 0).
+    """
+    from . import fourier
+    rows = {k: [] for k in ("branch", "period", "k", "Lambda", "stable", "p1", "p2")}
+    for i, b in enumerate(branches):
+        m = int(b.period_multiple)
+        c = b.coefficients()                                     # (N, L, 2R+1)
+        stable = np.asarray(b.stable, dtype=int) if b.stable is not None else np.full(len(b), -1)
+        for k in range(m):
+            p = fourier.evaluate(c, np.array([2 * np.pi * k / m]))[..., 0]    # (N, L)
+            rows["branch"] += [i] * len(b)
+            rows["period"] += [m] * len(b)
+            rows["k"] += [k] * len(b)
+            rows["Lambda"] += list(np.asarray(b.param, dtype=float))
+            rows["stable"] += list(stable)
+            rows["p1"] += list(p[:, 0])
+            rows["p2"] += list(p[:, 1] if p.shape[1] > 1 else np.full(len(b), np.nan))
+    return {k: np.asarray(v) for k, v in rows.items()}
+
+
+def plot_poincare_branches(table, ax, y: str = "p1", xlim=None):
+    """HB branches on a bifurcation diagram: stable solid, unstable dashed, one colour per period."""
+    lam = np.asarray(table["Lambda"], float)
+    for key in sorted({(int(b), int(k)) for b, k in zip(table["branch"], table["k"])}):
+        sel = (np.asarray(table["branch"]) == key[0]) & (np.asarray(table["k"]) == key[1])
+        m = int(np.asarray(table["period"])[sel][0])
+        x, yv, st = lam[sel], np.asarray(table[y], float)[sel], np.asarray(table["stable"])[sel]
+        for lo, hi in _runs(st):
+            stable = st[lo] == 1
+            ax.plot(x[lo:hi + 1], yv[lo:hi + 1], color=_color(m), linewidth=1.6 if stable else 0.7,
+                    linestyle="-" if stable else "--", alpha=0.9 if stable else 0.6)
+    for m in sorted({int(v) for v in table["period"]}):
+        ax.plot([], [], color=_color(m), linewidth=1.6, label=f"HBM period {m} (stable solid)")
+    if xlim is not None:
+        ax.set_xlim(*xlim)
+
+
+def _runs(flags):
+    """(first, last) index of each run of equal values (consecutive runs share their end point)."""
+    flags = np.asarray(flags)
+    cut = np.flatnonzero(flags[1:] != flags[:-1]) + 1
+    edges = np.concatenate([[0], cut, [len(flags)]])
+    return [(int(a), int(min(b, len(flags) - 1))) for a, b in zip(edges[:-1], edges[1:])]
