@@ -150,7 +150,10 @@ class Branch:
                   "n_newton": self.n_newton, "ds": self.ds}
         meta = {"parameter": self.parameter, "n_mesh": self.n_mesh, "harmonics": self.harmonics,
                 "period_multiple": self.period_multiple, "ratio_den": self.ratio_den,
-                "status": self.status, "message": self.message, "meta": self.meta,
+                "status": self.status, "message": self.message,
+                # wall time differs from run to run: kept in memory, not in the file, so that a
+                # rerun writes the same bytes
+                "meta": {k: v for k, v in self.meta.items() if k != "wall_time"},
                 "special_points": [{"kind": s.kind, "index": s.index, "param": s.param,
                                     "x": np.asarray(s.x).tolist(), "rms": np.asarray(s.rms).tolist(),
                                     "multiplier": None if s.multiplier is None else
