@@ -107,6 +107,9 @@ def _cmd_info(args) -> int:
 
 # --- run / check / verify ---------------------------------------------------------------------------
 def _cmd_run(args) -> int:
+    from .optimize_cli import cli_optimize, is_optimization_study
+    if is_optimization_study(args.directory):     # `gearhbm run` on an optimization study optimizes
+        return cli_optimize(args.directory, force=args.force, quiet=args.quiet)
     from .study import MANIFEST, run_study, stage_summary
     from .cases import make_executor
     if args.jobs < 1:
@@ -127,7 +130,14 @@ def _cmd_run(args) -> int:
 
 def _cmd_check(args) -> int:
     from .study import check_study
+    from .optimize_cli import is_optimization_study, load_optimization
     for d in args.directories:
+        if is_optimization_study(d):
+            st = load_optimization(d)
+            names = ", ".join(v.name for v in st.variables)
+            print(f"{st.path}: ok (optimization of {names} over Lambda {st.objective.band[0]:g}.."
+                  f"{st.objective.band[1]:g}, {len(st.starts)} start(s))")
+            continue
         cfg = check_study(d)
         p = cfg.params()
         from .study import _plan
@@ -177,7 +187,9 @@ def _cmd_list(args) -> int:
         desc = ""
         try:
             from .config import load_study
-            desc = load_study(d).study.description
+            from .optimize_cli import is_optimization_study, load_optimization
+            cfg = load_optimization(d).base if is_optimization_study(d) else load_study(d)
+            desc = cfg.study.description
         except ConfigError as err:
             desc = f"INVALID: {err}"
         print(f"  {d.name:32s} [{status}] {desc}")

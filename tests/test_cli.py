@@ -122,7 +122,8 @@ def test_list(tmp_path, capsys, monkeypatch):
 
 def test_repository_studies_pass_check(capsys):
     root = Path(__file__).resolve().parents[1] / "studies"
-    dirs = [str(p.parent) for p in sorted(root.glob("*/study.toml"))
-            if "[design]" not in p.read_text()]      # optimization studies: test_optimize.py
-    assert dirs
+    dirs = [str(p.parent) for p in sorted(root.glob("*/study.toml"))]   # optimization studies too
+    assert any("opt_" in d for d in dirs)
     assert main(["check", *dirs]) == 0
+    assert "INVALID" not in (capsys.readouterr(), main(["list", "--studies", str(root)]),
+                             capsys.readouterr().out)[2]
