@@ -16,19 +16,14 @@ from gearhbm.errors import ConfigError
 from gearhbm.results import contact_regime
 from gearhbm.stiffness import contact_ratio_harmonics
 from gearhbm.study import run_study
+from study_snippets import GEAR_PAIR_MODEL
 
 # One mesh, coarse: every case runs in well under a second.
 BASE = """
 [study]
 name = "tiny cases"
 
-[model]
-stiffness = [[1.0]]
-damping = [[0.1]]
-force = [0.1]
-backlash = [1.0]
-mesh1_stiffness = [[0.2, 0.0]]
-
+""" + GEAR_PAIR_MODEL + """
 [hbm]
 harmonics = 2
 time_points = 64

@@ -11,19 +11,14 @@ import pytest
 from gearhbm.config import StudyConfig, build_model, load_study, loads_study
 from gearhbm.errors import ConfigError
 from gearhbm.parameter_sets import load_parameter_set
+from study_snippets import GEAR_PAIR_MODEL
 
 REPO = Path(__file__).resolve().parents[1]
 # Optimization studies ([design] section) are validated by gearhbm.optimize_cli (test_optimize.py).
 STUDY_FILES = sorted(p for p in (REPO / "studies").glob("*/study.toml") if "[design]" not in p.read_text())
 
 ONE_MESH = """
-[model]
-stiffness = [[1.0]]
-damping = [[0.1]]
-force = [0.1]
-backlash = [1.0]
-mesh1_stiffness = [[0.2, 0.0]]
-[continuation]
+""" + GEAR_PAIR_MODEL + """[continuation]
 start = 0.5
 stop = 1.5
 """

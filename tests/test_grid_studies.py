@@ -15,19 +15,14 @@ from gearhbm.errors import ConfigError
 from gearhbm.io import read_csv
 from gearhbm.study import run_study
 from gearhbm.summary import branch_summary, stable_count, unstable_bands
+from study_snippets import GEAR_PAIR_MODEL
 
 # One mesh, coarse: each case runs in a fraction of a second.
 BASE = """
 [study]
 name = "tiny grid"
 
-[model]
-stiffness = [[1.0]]
-damping = [[0.1]]
-force = [0.1]
-backlash = [1.0]
-mesh1_stiffness = [[0.2, 0.0]]
-
+""" + GEAR_PAIR_MODEL + """
 [hbm]
 harmonics = 2
 time_points = 64

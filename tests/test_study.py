@@ -15,6 +15,7 @@ from gearhbm.errors import ConfigError
 from gearhbm.io import read_csv, sha256_file
 from gearhbm.progress import Progress
 from gearhbm.study import compare_tables, run_study, verify_study
+from study_snippets import GEAR_PAIR_MODEL
 
 # One mesh, R = 2, coarse everything: the whole pipeline in well under a second.
 TINY = """
@@ -22,13 +23,7 @@ TINY = """
 name = "tiny"
 description = "single gear pair, coarse"
 
-[model]
-stiffness = [[1.0]]
-damping = [[0.1]]
-force = [0.1]
-backlash = [1.0]
-mesh1_stiffness = [[0.2, 0.0]]
-
+""" + GEAR_PAIR_MODEL + """
 [hbm]
 harmonics = 2
 time_points = 64

@@ -8,6 +8,7 @@ from gearhbm.config import loads_study
 from gearhbm.errors import ConfigError
 from gearhbm.io import read_csv
 from gearhbm.study import run_study
+from study_snippets import GEAR_PAIR_MODEL
 
 # A single gear pair with parametric stiffness and a load large enough to keep the teeth in
 # contact far from resonance: the period-1 points of the NI sweep are exactly HB solutions.
@@ -15,13 +16,7 @@ BASE = """
 [study]
 name = "stages"
 
-[model]
-stiffness = [[1.0]]
-damping = [[0.1]]
-force = [0.1]
-backlash = [1.0]
-mesh1_stiffness = [[0.2, 0.0]]
-
+""" + GEAR_PAIR_MODEL + """
 [hbm]
 harmonics = 4
 time_points = 128
