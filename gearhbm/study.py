@@ -647,6 +647,11 @@ def verify_study(directory, rtol: float = 1e-6, progress: bool = False) -> dict:
     cfg = load_study(directory)
     directory = cfg.path.parent
     stored = sorted(p.name for p in (directory / RESULTS).glob("*.csv")) if (directory / RESULTS).is_dir() else []
+    # Only what the study's stages wrote (the manifest says which): a CSV a side script put in
+    # results/ (e.g. a convergence table) is not the study's to reproduce.
+    outputs = _read_manifest(directory).get("outputs") or {}
+    if outputs:
+        stored = [n for n in stored if f"{RESULTS}/{n}" in outputs]
     if not stored:
         raise StudyError(f"{directory} has no stored results/*.csv to verify (run it first)")
     has_hbm = "branch.csv" in stored
