@@ -451,24 +451,22 @@ class _Rows:
             _, J0 = self.prob.eval(ya)
             f_lo = float(test(ya, J0, _tangent(J0, ta)))
             y_hi, f_hi = at(s_hi)
-            side = 0
+            # Illinois: keep a bracket [lo, hi] with a sign change; when the new point falls on
+            # the hi side twice in a row, halve f_lo so the secant stops creeping from one end.
             for _ in range(60):
-                if abs(y_hi[-1] - y_lo[-1]) < opts.locate_tol or f_lo * f_hi > 0:
-                    located = f_lo * f_hi <= 0
+                if f_lo * f_hi > 0:
+                    break
+                if abs(y_hi[-1] - y_lo[-1]) < opts.locate_tol or f_hi == 0:
+                    located = True
                     break
                 s = s_hi - f_hi * (s_hi - s_lo) / (f_hi - f_lo) if f_hi != f_lo else 0.5 * (s_lo + s_hi)
-                if not (s_lo < s < s_hi):
+                if not (min(s_lo, s_hi) < s < max(s_lo, s_hi)):
                     s = 0.5 * (s_lo + s_hi)
                 y_m, f_m = at(s)
                 if f_m * f_hi < 0:
                     s_lo, y_lo, f_lo = s_hi, y_hi, f_hi
-                    if side == -1:
-                        f_lo *= 0.5
-                    side = -1
                 else:
-                    if side == 1:
-                        f_lo *= 0.5
-                    side = 1
+                    f_lo *= 0.5
                 s_hi, y_hi, f_hi = s, y_m, f_m
             else:
                 located = True
