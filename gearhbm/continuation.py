@@ -42,7 +42,7 @@ class ContinuationOptions:
     corrector : "newton" (damped Newton on the CasADi residual and Jacobian), "rootfinder"
         (casadi.rootfinder, Newton plugin) or "ipopt" (casadi.nlpsol).
     locate : refine special points (regula falsi) instead of only bracketing them.
-    locate_tol : tolerance on the located parameter value.
+    locate_tol : width of the final bracket on the arclength (so x is located too, not only lam).
     """
 
     ds: float = 0.01
@@ -456,7 +456,8 @@ class _Rows:
             for _ in range(60):
                 if f_lo * f_hi > 0:
                     break
-                if abs(y_hi[-1] - y_lo[-1]) < opts.locate_tol or f_hi == 0:
+                # On the arclength, not on lam: at a fold lam is stationary while x still moves.
+                if abs(s_hi - s_lo) < opts.locate_tol or f_hi == 0:
                     located = True
                     break
                 s = s_hi - f_hi * (s_hi - s_lo) / (f_hi - f_lo) if f_hi != f_lo else 0.5 * (s_lo + s_hi)
