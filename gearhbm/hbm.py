@@ -115,11 +115,14 @@ class HarmonicBalance:
         key = (sh, self.R, self.Q, self.m)
         if key not in _CACHE:
             _CACHE[key] = self._build()
-        self._f_res, self._f_jac, self._f_jac_p, self._sym = _CACHE[key]
+        self._f_res, self._f_jac, self._f_jac_p, self._f_jac_lam, self._sym = _CACHE[key]
         self._E = fourier.synthesis_matrix(self.R, self.Q)
         m = model.layout.size
         self._res_call = _Evaluator(self._f_res, [self.n, m], [self.n])
         self._jac_call = _Evaluator(self._f_jac, [self.n, m, m], [self.n, self.n * self.n, self.n])
+        self._jac_lam_call = _Evaluator(self._f_jac_lam, [self.n, m], [self.n, self.n * self.n, self.n])
+        self._e_lambda = np.zeros(m)
+        self._e_lambda[0] = 1.0
 
     # --- construction ---------------------------------------------------------------------------
     def fundamental(self, Lambda):
@@ -162,9 +165,15 @@ class HarmonicBalance:
         G = ca.mtimes(A, kap * g)                                                    # nc x L
         k = fourier.harmonic_orders(R)
         scale = 1 / (1 + (ca.DM(k) * w0) ** 2)
-        res = (w0**2 * ca.mtimes(ca.DM(D @ D), X) + w0 * ca.mtimes(ca.mtimes(ca.DM(D), X), C.T)
-               + ca.mtimes(G, W.T) - F) * ca.repmat(scale, 1, L)
-        res = ca.vec(res)
+        DX = ca.mtimes(ca.DM(D), X)
+        D2X = ca.mtimes(ca.DM(D @ D), X)
+        U = w0**2 * D2X + w0 * ca.mtimes(DX, C.T) + ca.mtimes(G, W.T) - F       # unscaled
+        res = ca.vec(U * ca.repmat(scale, 1, L))
+        # d res / d Lambda in closed form: in tau = w0 t the excitation does not depend on Lambda,
+        # only the derivative terms and the row scaling do (cheaper than forward AD of the AFT).
+        dscale = -2 * (ca.DM(k) ** 2) * w0 * scale**2
+        dres_dw0 = (2 * w0 * D2X + ca.mtimes(DX, C.T)) * ca.repmat(scale, 1, L) + U * ca.repmat(dscale, 1, L)
+        dres_dlam = ca.vec(dres_dw0) / (self.q * self.m)
         # Exact Jacobian by the chain rule through the constant maps E and A:
         # d(A[kappa g(E x_j)])/dx_j = A diag(kappa_j g'_j) E.
         # A diag(w) E is assembled from the 4R+1 discrete Fourier coefficients of w (exact, see
@@ -180,7 +189,9 @@ class HarmonicBalance:
         f_jac = ca.Function("hb_jacobian", [x, P, dP], [res, Jx, ca.jtimes(res, P, dP)],
                             ["x", "P", "dP"], ["r", "J", "JP_dP"])
         f_jac_p = ca.Function("hb_jacobian_P", [x, P], [ca.jacobian(res, P)], ["x", "P"], ["JP"])
-        return f_res, f_jac, f_jac_p, (x, P, res)
+        f_jac_lam = ca.Function("hb_jacobian_Lambda", [x, P], [res, Jx, dres_dlam],
+                                ["x", "P"], ["r", "J", "dr_dLambda"])
+        return f_res, f_jac, f_jac_p, f_jac_lam, (x, P, res)
 
     def _mesh_stiffness(self, P, mesh, tau):
         """kappa_mesh at the sample angles tau of the fundamental, as a Q x 1 expression.
@@ -225,7 +236,10 @@ class HarmonicBalance:
 
     def jacobian(self, x, P, dP=None):
         """Residual, d r/d x (exact) and, if dP is given, the directional derivative (d r/d P) dP."""
-        r, J, jp = self._jac_call(x, P, self._zero_dP if dP is None else dP)
+        if dP is not None and dP[0] == 1.0 and np.array_equal(dP, self._e_lambda):
+            r, J, jp = self._jac_lam_call(x, P)       # continuation in Lambda: closed form
+        else:
+            r, J, jp = self._jac_call(x, P, self._zero_dP if dP is None else dP)
         J = J.reshape(self.n, self.n, order="F")   # CasADi is column-major
         return (r, J) if dP is None else (r, J, jp)
 
