@@ -314,23 +314,20 @@ class ModelSection:
 
 def _gear_values(prefix: str, d: dict) -> dict:
     _check_keys(prefix, d, GEAR_KEYS)
-    out = {}
-    for k, v in d.items():
-        if k == "mesh_ratio":
-            out[k] = _mesh_ratio(f"{prefix}.{k}", v)
-        elif k in STIFFNESS_KEYS and isinstance(v, dict):
-            out[k] = _stiffness_table(f"{prefix}.{k}", v)
-        else:
-            out[k] = _numbers(f"{prefix}.{k}", v)
-    return out
+    return _values(prefix, d)
 
 
 def _dimensionless_values(prefix: str, d: dict) -> dict:
+    return _values(prefix, d, scalars=("mesh_phase",))
+
+
+def _values(prefix: str, d: dict, scalars=()) -> dict:
+    """Parse a table of model values: mesh ratio, stiffness tables, scalars, numbers or lists."""
     out = {}
     for k, v in d.items():
         if k == "mesh_ratio":
             out[k] = _mesh_ratio(f"{prefix}.{k}", v)
-        elif k == "mesh_phase":
+        elif k in scalars:
             out[k] = _number(f"{prefix}.{k}", v)
         elif k in STIFFNESS_KEYS and isinstance(v, dict):
             out[k] = _stiffness_table(f"{prefix}.{k}", v)

@@ -273,6 +273,12 @@ def _run_ni(cfg: StudyConfig, directory: Path, direction: str, show: bool, sub: 
     return info, [rel, f"{sub}/sweep_{direction}.npz", f"{sub}/sweep_{direction}.json"], outcome
 
 
+# Which finished stages' files (by ending) a stage reads: their digests enter its hash.
+STAGE_INPUTS = {"figures": (("hbm", "ni_up", "ni_down"), (".csv",)),
+                "verify_ni": (("ni_up", "ni_down"), (".npz",)),
+                "subharmonics": (("hbm", "ni_up", "ni_down"), (".csv", ".npz", ".json"))}
+
+
 def _stage_inputs(directory: Path, stages: dict, names, suffixes) -> dict:
     """Digests of the finished outputs of `names` ending in `suffixes` (what a stage reads)."""
     inputs = {}
@@ -311,18 +317,6 @@ def _run_subharmonics(cfg: StudyConfig, directory: Path, show: bool):
                                   figure=s.figure, dpi=cfg.figures.dpi,
                                   progress=(lambda msg: log(f"subharmonics: {msg}", show)))
     return info, outs, "completed"
-
-
-def _figure_inputs(directory: Path, stages: dict) -> dict:
-    """Result files the figures are drawn from: those of stages that finished."""
-    inputs = {}
-    for name in ("hbm", "ni_up", "ni_down"):
-        entry = stages.get(name) or {}
-        if entry.get("status") in OK:
-            for rel, digest in (entry.get("outputs") or {}).items():
-                if rel.endswith(".csv"):
-                    inputs[rel] = digest
-    return inputs
 
 
 def _run_figures(cfg: StudyConfig, directory: Path, inputs: dict, n_mesh: int):
@@ -505,11 +499,8 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
 def _run_stages(cfg, directory, plan, stages, old_stages, force, progress, params, save, failed):
     """Run the planned stages in order, recording each in `stages` and saving the manifest."""
     for name in plan:
-        inputs = _figure_inputs(directory, stages) if name == "figures" else None
-        if name == "verify_ni":
-            inputs = _stage_inputs(directory, stages, ("ni_up", "ni_down"), (".npz",))
-        elif name == "subharmonics":
-            inputs = _stage_inputs(directory, stages, ("hbm", "ni_up", "ni_down"), (".csv", ".npz", ".json"))
+        reads = STAGE_INPUTS.get(name)
+        inputs = _stage_inputs(directory, stages, *reads) if reads else None
         h = stage_hash(cfg, name, inputs)
         prev = old_stages.get(name)
         if not force and _fresh(directory, prev, h):
