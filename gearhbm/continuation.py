@@ -361,7 +361,7 @@ class _Rows:
     def stability(self, y):
         if self.floq is None:
             return None
-        return self.floq.analyse(y[:-1], self.prob.P(y[-1]))
+        return self.floq.analyse_trusted(y[:-1], self.prob.P(y[-1]))
 
     def add(self, y, J, nit, ds):
         fr = self._cached_stability(y)
@@ -437,38 +437,62 @@ class _Rows:
         return out
 
     def _locate(self, kind, ya, ta, ds, correct, opts, test):
-        """Regula falsi (Illinois) on the arclength s in (0, ds) for a sign change of `test`."""
-        def at(s):
+        """Root of `test` on the arclength s in (0, ds): Illinois with a bisection safeguard.
+
+        Every solve stays on the plane ta . (y - ya) = s of the step being refined, and starts
+        from the nearer bracket end moved along its own tangent: one Newton step instead of
+        two or three from ya + s ta. The exact dead zone makes the HB Jacobian (so the fold and
+        branch-point tests) piecewise constant in x, so the secant can creep; a step that does
+        not halve the bracket within two iterations is replaced by bisection (at most ~2 log2
+        (ds / locate_tol) solves).
+        """
+        def at(s, near):
+            yn, sn, tn = near
             yp = ya + s * ta
-            y, J, _ = correct(yp, ta, yp)
+            y, J, _ = correct(yn + (s - sn) * tn, ta, yp)
             t = _tangent(J, ta)
-            return y, float(test(y, J, t))
+            return y, t, float(test(y, J, t))
         s_lo, s_hi = 0.0, ds
-        y_lo, f_lo = ya, None
         y_hi = None
         located = False
         try:
             _, J0 = self.prob.eval(ya)
-            f_lo = float(test(ya, J0, _tangent(J0, ta)))
-            y_hi, f_hi = at(s_hi)
-            # Illinois: keep a bracket [lo, hi] with a sign change; when the new point falls on
-            # the hi side twice in a row, halve f_lo so the secant stops creeping from one end.
-            for _ in range(60):
+            t_lo = _tangent(J0, ta)
+            f_lo = float(test(ya, J0, t_lo))
+            lo = (ya, 0.0, t_lo)
+            y_hi, t_hi, f_hi = at(s_hi, (ya, 0.0, ta))
+            hi = (y_hi, s_hi, t_hi)
+            steps = [abs(s_hi - s_lo)]
+            staircase = False
+            for _ in range(80):
                 if f_lo * f_hi > 0:
                     break
                 # On the arclength, not on lam: at a fold lam is stationary while x still moves.
                 if abs(s_hi - s_lo) < opts.locate_tol or f_hi == 0:
                     located = True
                     break
-                s = s_hi - f_hi * (s_hi - s_lo) / (f_hi - f_lo) if f_hi != f_lo else 0.5 * (s_lo + s_hi)
-                if not (min(s_lo, s_hi) < s < max(s_lo, s_hi)):
+                s = s_hi - f_hi * (s_hi - s_lo) / (f_hi - f_lo) if f_hi != f_lo else None
+                if s is not None and abs(s - s_hi) < 0.5 * opts.locate_tol:
+                    located = True    # the secant has converged onto s_hi from one side
+                    break
+                # Superlinear convergence shrinks the steps fast; steps that do not halve within
+                # two iterations mean the secant creeps (a jump of the test): bisect instead.
+                stalled = staircase or (len(steps) >= 3 and steps[-1] > 0.5 * steps[-3])
+                if stalled or s is None or not (min(s_lo, s_hi) < s < max(s_lo, s_hi)):
                     s = 0.5 * (s_lo + s_hi)
-                y_m, f_m = at(s)
+                    steps.clear()
+                steps.append(abs(s - s_hi))
+                near = lo if abs(s - s_lo) < abs(s - s_hi) else hi
+                y_m, t_m, f_m = at(s, near)
                 if f_m * f_hi < 0:
-                    s_lo, y_lo, f_lo = s_hi, y_hi, f_hi
+                    s_lo, f_lo, lo = s_hi, f_hi, hi
                 else:
-                    f_lo *= 0.5
-                s_hi, y_hi, f_hi = s, y_m, f_m
+                    # Two values on one side equal to 1 %: the test is a staircase (a fold of
+                    # the exact dead zone sits where a sample crosses the clearance), so the
+                    # secant carries no information and bisection is the fastest rule.
+                    staircase = staircase or abs(f_m - f_hi) <= 0.01 * abs(f_m)
+                    f_lo *= 0.5   # Illinois: the same end kept, so the secant moves off it
+                s_hi, y_hi, f_hi, hi = s, y_m, f_m, (y_m, s, t_m)
             else:
                 located = True
         except (ConvergenceError, np.linalg.LinAlgError):

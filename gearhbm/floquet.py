@@ -600,6 +600,10 @@ class Floquet:
             if the integrator fails (cvodes: step limit) or M is not finite.
         """
         x, P = self._load(x, P)
+        return self._monodromy(x, P)
+
+    def _monodromy(self, x, P) -> np.ndarray:
+        """monodromy() on inputs already checked (continuation calls it at every point)."""
         self._xb[:] = x
         self._Pb[:] = P
         try:
@@ -609,28 +613,37 @@ class Floquet:
                                    f"{str(err).splitlines()[-1]}") from None
         n2 = 2 * self.n_mesh
         M = self._Mb.reshape(n2, n2, order="F").copy()     # CasADi is column-major
-        if not np.all(np.isfinite(M)):
+        if not math.isfinite(M.sum()):
             raise ConvergenceError("Floquet monodromy matrix is not finite")
         return M
 
     def result(self, M: np.ndarray, P) -> FloquetResult:
         """FloquetResult of a monodromy matrix M computed for parameters P."""
         M = np.asarray(M, dtype=float)
-        if not np.all(np.isfinite(M)):
+        if not math.isfinite(M.sum()):
             raise ConvergenceError("Floquet monodromy matrix is not finite")
+        return self._result(M, P)
+
+    def _result(self, M, P) -> FloquetResult:
         mu = np.linalg.eigvals(M).astype(complex)
         mu = mu[np.argsort(-np.abs(mu), kind="stable")]
         T = self.period(P)
-        ref = math.exp(-T * float(np.sum(np.asarray(P)[self._c_diag])))
-        lerr = float(abs(np.prod(mu) - ref) / ref)
-        amax = float(np.abs(mu[0]))
+        ref = math.exp(-T * float(P[self._c_diag].sum()))
+        lerr = abs(complex(np.prod(mu)) - ref) / ref
+        amax = abs(complex(mu[0]))
         return FloquetResult(multipliers=mu, monodromy=M, period=T, liouville_error=lerr,
                              stable=amax <= 1 + self.options.unstable_tol, mu_abs_max=amax,
                              accurate=lerr <= self.options.liouville_tol)
 
     def analyse(self, x, P) -> FloquetResult:
         """Multipliers, stability and the Liouville accuracy check of one orbit."""
-        return self.result(self.monodromy(x, P), P)
+        x, P = self._load(x, P)
+        return self._result(self._monodromy(x, P), P)
+
+    def analyse_trusted(self, x, P) -> FloquetResult:
+        """analyse() without the input checks, for callers whose x and P are finite arrays of
+        the right sizes by construction (a converged continuation point)."""
+        return self._result(self._monodromy(x, P), P)
 
     def analyse_many(self, X, Ps, parallelization: str = "serial") -> list[FloquetResult]:
         """:meth:`analyse` for many orbits in one CasADi call.
