@@ -91,6 +91,8 @@ class _Problem:
     def __init__(self, hb: HarmonicBalance, base, direction):
         self.hb, self.base, self.dir = hb, np.asarray(base, float), np.asarray(direction, float)
         self.n = hb.n
+        self._along_lambda = bool(self.dir[0] == 1.0 and not np.any(self.dir[1:]))
+        self._step = None
 
     def P(self, lam):
         return self.base + lam * self.dir
@@ -99,37 +101,83 @@ class _Problem:
         r, Jx, jl = self.hb.jacobian(y[:-1], self.P(y[-1]), self.dir)
         return r, np.hstack([Jx, jl[:, None]])
 
+    def step(self, y, t, y_pred):
+        """One Newton iterate of the bordered system, in a single CasADi call.
+
+        Returns (|r|_inf, t.(y - y_pred), dy, z, J_y): dy solves [J_y; t] dy = -[r; arc], z
+        solves [J_y; t] z = e_last (the tangent at y, oriented by t . z = 1). Doing the bordered
+        solve inside the Function saves the NumPy stacking and solver overhead, which was as
+        large as the Jacobian evaluation itself on small systems.
+        """
+        if self._step is None:
+            self._step = _step_evaluator(self.hb, self._along_lambda)
+        nr, arc, sol, J = self._step(y, t, y_pred, self.base, self.dir)
+        n1 = self.n + 1
+        return float(nr[0]), float(arc[0]), sol[:n1], sol[n1:], J.reshape(self.n, n1, order="F")
+
+
+_STEP_CACHE: dict = {}
+
+
+def _step_evaluator(hb: HarmonicBalance, along_lambda: bool):
+    """Evaluator of the fused corrector step for this HB shape (built once per process)."""
+    import casadi as ca
+    from .hbm import _Evaluator
+    key = (hb.model.shape, hb.R, hb.Q, hb.m, along_lambda)
+    f = _STEP_CACHE.get(key)
+    n, m = hb.n, hb.model.layout.size
+    if f is None:
+        y, t, yp = (ca.MX.sym(nm, n + 1) for nm in ("y", "t", "yp"))
+        base, d = ca.MX.sym("base", m), ca.MX.sym("dir", m)
+        P = base + y[n] * d
+        if along_lambda:      # d r / d Lambda in closed form
+            r, Jx, jl = hb._f_jac_lam(y[:n], P)
+        else:
+            r, Jx, jl = hb._f_jac(y[:n], P, d)
+        Jy = ca.horzcat(Jx, jl)
+        arc = ca.dot(t, y - yp)
+        rhs = ca.horzcat(-ca.vertcat(r, arc), ca.vertcat(ca.DM.zeros(n), 1.0))
+        # CasADi's own dense QR: always available (no plugin to load) and stable near folds.
+        sol = ca.solve(ca.vertcat(Jy, t.T), rhs, "qr")
+        f = ca.Function("hb_corrector_step", [y, t, yp, base, d],
+                        [ca.norm_inf(r), arc, ca.vec(sol), Jy])
+        _STEP_CACHE[key] = f
+    return _Evaluator(f, [n + 1, n + 1, n + 1, m, m], [1, 1, 2 * (n + 1), n * (n + 1)])
+
 
 def _newton(prob: _Problem, y0, t, y_pred, opts: ContinuationOptions):
-    """Newton on [r; t.(y - y_pred)] = 0. Returns (y, J_y at y, iterations) or raises."""
+    """Newton on [r; t.(y - y_pred)] = 0.
+
+    Returns (y, J_y, tangent, iterations) or raises ConvergenceError; the unit tangent belongs
+    to the returned J_y and is oriented like t.
+    """
     y = y0.copy()
     history = []
+    tiny = 0.1 * opts.tol ** 0.5
+    nr = math.inf
     for it in range(opts.max_newton + 1):
-        r, J = prob.eval(y)
-        nr = float(np.max(np.abs(r)))
-        arc = float(t @ (y - y_pred))
-        if not np.isfinite(nr):
+        nr, arc, dy, z, J = prob.step(y, t, y_pred)
+        if not math.isfinite(nr):
             break
         history.append(nr)
         if it >= 3 and nr > 0.5 * history[-3]:
             break  # not converging: a smaller step is cheaper than more iterations
         if nr <= opts.tol and abs(arc) <= max(opts.tol, 1e-12):
-            return y, J, it
-        if it == opts.max_newton:
-            break
-        Ja = np.vstack([J, t[None, :]])
-        try:
-            dy = np.linalg.solve(Ja, -np.concatenate([r, [arc]]))
-        except np.linalg.LinAlgError:
-            break
+            return y, J, _unit(z), it
+        if it == opts.max_newton or not math.isfinite(float(dy.sum())):
+            break   # iteration limit, or a singular bordered matrix
         y = y + dy
-        if np.max(np.abs(dy)) <= 0.1 * opts.tol ** 0.5:
+        if np.max(np.abs(dy)) <= tiny:
             # Quadratic convergence: the step was tiny, so the Jacobian at the previous iterate
             # serves the tangent; the residual itself is still re-checked (cheaper than r and J).
             nr = float(np.max(np.abs(prob.hb.residual(y[:-1], prob.P(y[-1])))))
             if nr <= opts.tol:
-                return y, J, it + 1
+                return y, J, _unit(z), it + 1
     raise ConvergenceError(f"corrector: residual {nr:.2e} after {it} iterations")
+
+
+def _unit(z):
+    return z / math.sqrt(float(z @ z))
 
 
 class _CasadiCorrector:
@@ -172,7 +220,7 @@ class _CasadiCorrector:
         if not (np.all(np.isfinite(y)) and np.max(np.abs(r)) <= 10 * self.opts.tol
                 and abs(t @ (y - y_pred)) <= 1e-8):
             raise ConvergenceError(f"{self.kind} corrector: residual {np.max(np.abs(r)):.2e}")
-        return y, J, it
+        return y, J, _tangent(J, t), it
 
 
 def _tangent(J, t_prev):
@@ -267,8 +315,7 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
                 break
             y_pred = y + ds * t
             try:
-                y_new, J_new, nit = correct(y_pred, t, y_pred)
-                t_new = _tangent(J_new, t)
+                y_new, J_new, t_new, nit = correct(y_pred, t, y_pred)
                 # The exact dead zone makes the branch only piecewise smooth: at a genuine corner
                 # the angle does not shrink with ds, so below 16 ds_min the step is accepted.
                 angle = math.degrees(math.acos(min(1.0, abs(float(t_new @ t)))))
@@ -317,8 +364,10 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
             if progress is not None:
                 progress(float(y[-1]), rows.n)
     except KeyboardInterrupt:
+        special += rows.finish(correct, opts, locate=False)
         br = rows.branch(parameter, special, "interrupted", "interrupted by the user", t0)
         raise ContinuationInterrupted(br) from None
+    special += rows.finish(correct, opts, locate=opts.locate)
     return rows.branch(parameter, special, status, message, t0)
 
 
@@ -349,13 +398,19 @@ def _land(prob, y, t, y_over, target, opts):
 
 
 class _Rows:
-    """Accumulates branch points and evaluates test functions (stability, folds, branch points)."""
+    """Accumulates branch points and evaluates test functions (stability, folds, branch points).
+
+    Folds and branch points are detected step by step; stability is decided after the branch
+    is traced (``finish``): the Floquet multipliers of all points come from one batched CasADi
+    call spread over the cores, then every step whose number of unstable multipliers changes is
+    located exactly as it would have been inline (same bracket, same corrector).
+    """
 
     def __init__(self, hb, prob, floq):
         self.hb, self.prob, self.floq = hb, prob, floq
         self.y, self.mu, self.lio, self.stable, self.nit, self.ds = [], [], [], [], [], []
+        self.steps = []          # (index of a, ya, ta, ds, fold point of the step or None)
         self.n = 0
-        self._last_eval = None
         self._bp_last = None
 
     def stability(self, y):
@@ -364,22 +419,10 @@ class _Rows:
         return self.floq.analyse_trusted(y[:-1], self.prob.P(y[-1]))
 
     def add(self, y, J, nit, ds):
-        fr = self._cached_stability(y)
         self.y.append(y.copy())
         self.nit.append(nit)
         self.ds.append(ds)
-        if fr is not None:
-            self.mu.append(fr.multipliers)
-            self.lio.append(fr.liouville_error)
-            self.stable.append(fr.stable)
         self.n += 1
-
-    def _cached_stability(self, y):
-        if self._last_eval is not None and np.array_equal(self._last_eval[0], y):
-            return self._last_eval[1]
-        fr = self.stability(y)
-        self._last_eval = (y.copy(), fr)
-        return fr
 
     def _bp_sign(self, y, J, t):
         """sign det([J; t]) at y, remembered for the next step (each point is 'b', then 'a')."""
@@ -393,50 +436,68 @@ class _Rows:
         return int(np.sum(np.abs(fr.multipliers) > 1 + self.floq.options.unstable_tol))
 
     def detect(self, ya, ta, Ja, yb, tb, Jb, correct, opts, ds):
-        """Special points between the accepted points a and b (a = last row)."""
+        """Folds and branch points between the accepted points a (the last row) and b."""
         out = []
+        index = self.n - 1
         # A tangent with (numerically) no lam component, e.g. the vertical start of a switched
         # branch, flips sign by rounding: that is not a fold.
         fold = ta[-1] * tb[-1] < 0 and min(abs(ta[-1]), abs(tb[-1])) > 1e-12
         if fold:
-            out.append(self._locate("fold", ya, ta, ds, correct, opts, lambda y, J, t: t[-1]))
+            out.append(self._locate("fold", ya, ta, ds, correct, opts, lambda y, J, t: t[-1], index))
         if not fold and self._bp_sign(ya, Ja, ta) != self._bp_sign(yb, Jb, tb):
             out.append(self._locate("branch_point", ya, ta, ds, correct, opts,
-                                    lambda y, J, t: np.linalg.det(np.vstack([J, t[None, :]]))))
-        if self.floq is not None:
-            fa = self._cached_stability(ya) if self.n else None
-            fa = fa if fa is not None else self.stability(ya)
-            fb = self.stability(yb)
-            self._last_eval = (yb.copy(), fb)
-            na, nb = self._n_unstable(fa), self._n_unstable(fb)
-            if na != nb:
-                from .floquet import crossing_between
-                if fold and crossing_between(fa.multipliers, fb.multipliers,
-                                             self.floq.options.unstable_tol) == "fold":
-                    # A real multiplier through +1 at the fold just found: the same event.
-                    out[0].multiplier = complex(1.0)
-                    return out
-                k = min(na, nb)  # index (descending modulus) of the multiplier that crosses
-
-                def psi(y, J, t):
-                    mu = self.stability(y).multipliers
-                    return float(np.sort(np.abs(mu))[::-1][k] - 1 - self.floq.options.unstable_tol)
-                sp = self._locate("stability", ya, ta, ds, correct, opts, psi)
-                fr = self.stability(np.concatenate([sp.x, [sp.param]]))
-                mu = fr.multipliers[np.argmin(np.abs(np.abs(fr.multipliers) - 1))]
-                from .floquet import classify_crossing
-                kind = classify_crossing(mu)
-                sp.multiplier = complex(mu)
-                if kind == "fold":
-                    if fold:
-                        out[0].multiplier = complex(mu)
-                        return out  # the same event as the located fold
-                    kind = "branch_point"
-                sp.kind = kind
-                out.append(sp)
+                                    lambda y, J, t: np.linalg.det(np.vstack([J, t[None, :]])), index))
+        self.steps.append((index, ya.copy(), ta.copy(), ds, out[0] if fold else None))
         return out
 
-    def _locate(self, kind, ya, ta, ds, correct, opts, test):
+    def finish(self, correct, opts, locate: bool = True):
+        """Floquet multipliers of every row, then the stability changes between rows (list).
+
+        ``locate=False`` (an interrupted run) brackets the changes without refining them.
+        """
+        if self.floq is None or not self.y:
+            return []
+        from .floquet import classify_crossing, crossing_between
+        Y = np.array(self.y)
+        frs = self.floq.analyse_batch(Y[:, :-1], [self.prob.P(l) for l in Y[:, -1]])
+        self.mu = [f.multipliers for f in frs]
+        self.lio = [f.liouville_error for f in frs]
+        self.stable = [f.stable for f in frs]
+        out = []
+        tol = self.floq.options.unstable_tol
+        for index, ya, ta, ds, fold_point in self.steps:
+            fa, fb = frs[index], frs[index + 1]
+            na, nb = self._n_unstable(fa), self._n_unstable(fb)
+            if na == nb:
+                continue
+            if fold_point is not None and crossing_between(fa.multipliers, fb.multipliers, tol) == "fold":
+                fold_point.multiplier = complex(1.0)   # a real multiplier through +1 at the fold
+                continue
+            k = min(na, nb)  # index (descending modulus) of the multiplier that crosses
+
+            def psi(y, J, t, k=k):
+                mu = self.stability(y).multipliers
+                return float(np.sort(np.abs(mu))[::-1][k] - 1 - tol)
+            if locate:
+                sp = self._locate("stability", ya, ta, ds, correct, opts, psi, index)
+                fr = self.stability(np.concatenate([sp.x, [sp.param]]))
+            else:
+                sp = SpecialPoint(kind="stability", index=index, param=float(ya[-1]), x=ya[:-1].copy(),
+                                  rms=paper_rms(_amps(self.hb, ya[:-1])), located=False)
+                fr = fa
+            mu = fr.multipliers[np.argmin(np.abs(np.abs(fr.multipliers) - 1))]
+            kind = classify_crossing(mu)
+            sp.multiplier = complex(mu)
+            if kind == "fold":
+                if fold_point is not None:
+                    fold_point.multiplier = complex(mu)
+                    continue  # the same event as the located fold
+                kind = "branch_point"
+            sp.kind = kind
+            out.append(sp)
+        return out
+
+    def _locate(self, kind, ya, ta, ds, correct, opts, test, index):
         """Root of `test` on the arclength s in (0, ds): Illinois with a bisection safeguard.
 
         Every solve stays on the plane ta . (y - ya) = s of the step being refined, and starts
@@ -449,13 +510,14 @@ class _Rows:
         def at(s, near):
             yn, sn, tn = near
             yp = ya + s * ta
-            y, J, _ = correct(yn + (s - sn) * tn, ta, yp)
-            t = _tangent(J, ta)
+            y, J, t, _ = correct(yn + (s - sn) * tn, ta, yp)
             return y, t, float(test(y, J, t))
         s_lo, s_hi = 0.0, ds
         y_hi = None
         located = False
         try:
+            if not opts.locate:
+                raise ConvergenceError("location switched off (continuation.locate = false)")
             _, J0 = self.prob.eval(ya)
             t_lo = _tangent(J0, ta)
             f_lo = float(test(ya, J0, t_lo))
@@ -499,7 +561,7 @@ class _Rows:
             located = False
         yb = y_hi if (located and y_hi is not None) else ya
         rms = paper_rms(_amps(self.hb, yb[:-1]))
-        return SpecialPoint(kind=kind, index=self.n - 1, param=float(yb[-1]), x=yb[:-1].copy(),
+        return SpecialPoint(kind=kind, index=index, param=float(yb[-1]), x=yb[:-1].copy(),
                             rms=rms, located=located)
 
     def branch(self, parameter, special, status, message, t0) -> Branch:

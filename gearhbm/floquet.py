@@ -101,6 +101,8 @@ class FloquetOptions:
         smoothing is resolved by the step, averaging is 2nd order but immune to the kinks.
     refine : double the RK4 steps (once per factor 2) while Lambda < 0.3 omega_max, so that the
         step resolves the fastest linear mode at low mesh frequency (see ``Floquet.level``).
+    threads : threads of the batched evaluation (``Floquet.analyse_batch``, used for the points
+        of a continuation branch); 0 = one per core. The numbers do not depend on it.
     """
 
     method: str = "rk4"
@@ -114,6 +116,7 @@ class FloquetOptions:
     max_num_steps: int = 100000
     slope: str = "auto"
     refine: bool = True
+    threads: int = 0
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -134,6 +137,8 @@ class FloquetOptions:
             raise ConfigError("stability.max_num_steps", self.max_num_steps, "an integer >= 100")
         if not isinstance(self.refine, (bool, np.bool_)):
             raise ConfigError("stability.refine", self.refine, "true or false")
+        if not _is_int(self.threads) or self.threads < 0:
+            raise ConfigError("stability.threads", self.threads, "an integer >= 0 (0: one per core)")
         if self.slope not in ("auto", "sample", "average"):
             raise ConfigError("stability.slope", self.slope, "'auto', 'sample' or 'average'")
 
@@ -646,7 +651,7 @@ class Floquet:
         return self._result(self._monodromy(x, P), P)
 
     def analyse_many(self, X, Ps, parallelization: str = "serial") -> list[FloquetResult]:
-        """:meth:`analyse` for many orbits in one CasADi call.
+        """:meth:`analyse` for many orbits in batched CasADi calls.
 
         Parameters
         ----------
@@ -665,17 +670,50 @@ class Floquet:
             self._load(x, P)
         if parallelization not in ("serial", "thread"):
             raise ConfigError("floquet.parallelization", parallelization, "'serial' or 'thread'")
-        f = self._maps.get((n, parallelization))
-        if f is None:
-            # "thread": one chunk per core (CasADi's default is one thread per evaluation)
-            f = self.function.map(n, "serial") if parallelization == "serial" else \
-                self.function.map(n, "thread", max(1, min(n, os.cpu_count() or 1)))
-            self._maps[(n, parallelization)] = f
-        try:
-            Ms = np.asarray(f(X.T, Ps.T))
-        except RuntimeError as err:
-            raise ConvergenceError(f"Floquet {self.options.method} integration failed: "
-                                   f"{str(err).splitlines()[-1]}") from None
+        return self.analyse_batch(X, Ps, threads=1 if parallelization == "serial" else 0)
+
+    BATCH = 32   # orbits per batched call: enough to keep two threads busy, few map sizes
+
+    def analyse_batch(self, X, Ps, threads: int | None = None) -> list[FloquetResult]:
+        """analyse_trusted() of many orbits (rows of X, Ps): one CasADi map per refinement level
+        and batch, its orbits spread over threads. The same compiled function runs per orbit, so
+        the results are bit for bit those of analyse()."""
+        X = np.asarray(X, dtype=float)
+        Ps = np.asarray(Ps, dtype=float)
+        n = X.shape[0]
+        if threads is None:
+            threads = self.options.threads
+        threads = max(1, min(self.BATCH, threads or (os.cpu_count() or 1)))
+        if self.options.method != "rk4" or n == 1:
+            return [self.analyse_trusted(x, P) for x, P in zip(X, Ps)]
+        levels = np.array([self.level(P) for P in Ps])
+        out: list = [None] * n
         n2 = 2 * self.n_mesh
-        Ms = Ms.reshape(n2, n, n2)                          # horzcat of the n matrices
-        return [self.result(Ms[:, i, :], Ps[i]) for i in range(n)]
+        for lev in np.unique(levels):
+            idx = np.flatnonzero(levels == lev)
+            for c0 in range(0, len(idx), self.BATCH):
+                chunk = idx[c0:c0 + self.BATCH]
+                f = self._batch_function(int(lev), len(chunk), threads)
+                try:
+                    Ms = np.asarray(f(X[chunk].T, Ps[chunk].T))
+                except RuntimeError as err:
+                    raise ConvergenceError(f"Floquet rk4 integration failed: {str(err).splitlines()[-1]}") from None
+                Ms = Ms.reshape(n2, len(chunk), n2)               # horzcat of the matrices
+                for j, i in enumerate(chunk):
+                    M = np.ascontiguousarray(Ms[:, j, :])
+                    if not math.isfinite(M.sum()):
+                        raise ConvergenceError("Floquet monodromy matrix is not finite")
+                    out[i] = self._result(M, Ps[i])
+        return out
+
+    def _batch_function(self, level: int, size: int, threads: int):
+        key = (level, size, threads)
+        f = self._maps.get(key)
+        if f is None:
+            self._buffer(level)                                # builds (or fetches) the level
+            opts = self.options if level == 0 else replace(self.options, steps=self.options.steps * 2**level)
+            base = _function(self.shape, self.R, self.m, opts, self.slope)
+            f = base.map(size, "serial") if threads == 1 or size == 1 else \
+                base.map(size, "thread", min(threads, size))
+            self._maps[key] = f
+        return f

@@ -204,3 +204,44 @@ def test_paper_fig2_converged_R_moves_the_lower_mode1_fold():
     assert len(f) == 2
     assert f[1] == pytest.approx(0.560, abs=3e-3)
     assert f[0] == pytest.approx(0.836, abs=3e-3)
+
+
+# --- the fused corrector step ------------------------------------------------------------------
+@pytest.mark.parametrize("parameter", ["Lambda", "kappa"])
+def test_fused_step_is_the_bordered_newton_step(parameter):
+    """One CasADi call gives r, J_y, the Newton step and the tangent of [J_y; t] (checked against
+    the separate Jacobian and NumPy's solver), for Lambda (closed-form d r / d Lambda) and for
+    another parameter (forward AD)."""
+    from gearhbm.continuation import _Problem
+    model = GearTrainModel(gearhbm.load_parameter_set(NAME))
+    hb = HarmonicBalance(model, harmonics=3, time_points=64)
+    sol = hb.solve(1.3)
+    base, d = model.layout.path(parameter, model.P(1.3))
+    prob = _Problem(hb, base, d)
+    lam = 1.3 if parameter == "Lambda" else 0.3
+    rng = np.random.default_rng(1)
+    y = np.concatenate([sol.x, [lam]]) + 1e-3 * rng.standard_normal(hb.n + 1)
+    t = rng.standard_normal(hb.n + 1)
+    t /= np.linalg.norm(t)
+    y_pred = y + 1e-3 * t
+    nr, arc, dy, z, J = prob.step(y, t, y_pred)
+    r, J_ref = prob.eval(y)
+    np.testing.assert_allclose(J, J_ref, rtol=1e-12, atol=1e-12)
+    assert nr == pytest.approx(np.max(np.abs(r)), rel=1e-14)
+    assert arc == pytest.approx(t @ (y - y_pred), rel=1e-12)
+    Ja = np.vstack([J_ref, t[None, :]])
+    np.testing.assert_allclose(dy, np.linalg.solve(Ja, -np.concatenate([r, [arc]])), rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(J_ref @ z, 0, atol=1e-10)
+    assert t @ z == pytest.approx(1.0, abs=1e-10)
+
+
+def test_locate_false_brackets_without_refining():
+    hb = HarmonicBalance(GearTrainModel(single_pair(force_harmonics=[[[0.05, 0.0]]]), smoothing=1e-2),
+                         harmonics=5, time_points=256)
+    on = continuation(hb, "Lambda", 0.3, 1.2, options=ContinuationOptions())
+    off = continuation(hb, "Lambda", 0.3, 1.2, options=ContinuationOptions(locate=False))
+    np.testing.assert_array_equal(on.param, off.param)   # the branch itself does not change
+    assert [s.kind for s in off.special_points] == [s.kind for s in on.special_points] == ["fold", "fold"]
+    assert all(s.located for s in on.special_points) and not any(s.located for s in off.special_points)
+    for a, b in zip(on.special_points, off.special_points):
+        assert b.index == a.index and b.param == on.param[a.index]   # the bracket's first point

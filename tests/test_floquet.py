@@ -360,3 +360,23 @@ def test_default_options_are_valid_and_hashable():
     o = FloquetOptions()
     assert (o.method, o.steps, o.jit, o.slope) == ("rk4", 512, True, "auto")
     assert hash(o) == hash(FloquetOptions())
+
+
+def test_batched_analysis_is_bit_identical_across_refinement_levels(preset):
+    """analyse_batch (what continuation uses) groups orbits by step refinement level and runs
+    each group as one CasADi map over threads: same compiled code, so the same bits as
+    analyse() orbit by orbit, at every level (Lambda 0.25 / 0.5 / 1.3 are levels 2 / 1 / 0)."""
+    model = GearTrainModel(preset)
+    F = Floquet(model, R3, options=FloquetOptions())
+    lams = [0.25, 0.5, 1.3, 0.5, 1.3, 0.25, 2.0]
+    assert sorted({F.level(model.P(L)) for L in lams}) == [0, 1, 2]
+    X = np.array([crossing_orbit() * (1 + 0.01 * i) for i in range(len(lams))])
+    Ps = np.array([model.P(L) for L in lams])
+    for threads in (1, 2):
+        batch = F.analyse_batch(X, Ps, threads=threads)
+        for x, P, b in zip(X, Ps, batch):
+            one = F.analyse(x, P)
+            np.testing.assert_array_equal(b.monodromy, one.monodromy)
+            np.testing.assert_array_equal(b.multipliers, one.multipliers)
+    with pytest.raises(ConfigError, match="stability.threads"):
+        FloquetOptions(threads=-1)
