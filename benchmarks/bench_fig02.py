@@ -1,7 +1,9 @@
 """Fig. 2 case: HBM branch with Floquet stability at every point vs the NI sweep on the same grid.
 
-Run: python benchmarks/bench_fig02.py [--points N]
+Run: python benchmarks/bench_fig02.py [--ni-every K]
 Prints the points, the time per point of each method and their ratio, measured in the same process.
+The NI sweep runs on the branch's own Lambda values (sorted; every K-th one by default, which keeps
+their distribution, dense near the resonances and at low Lambda where an NI period is long).
 """
 from __future__ import annotations
 
@@ -21,7 +23,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--harmonics", type=int, default=3)
     ap.add_argument("--time-points", type=int, default=512)
-    ap.add_argument("--ni-points", type=int, default=40, help="NI points (a subset of the branch grid)")
+    ap.add_argument("--ni-every", type=int, default=5,
+                    help="NI on every K-th Lambda of the branch (1: all of them, about 20 s)")
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args(argv)
 
@@ -29,7 +32,7 @@ def main(argv=None):
     hb = HarmonicBalance(model, args.harmonics, args.time_points)
     opts = ContinuationOptions(ds=0.01, ds_max=0.05)
     stab = FloquetOptions()
-    continuation(hb, "Lambda", 0.2, 0.3, options=opts, stability=stab)  # warm-up: JIT and caches
+    continuation(hb, "Lambda", 0.2, 2.6, options=opts, stability=stab)  # warm-up: JIT of every level, caches
 
     best = np.inf
     for _ in range(args.repeat):
@@ -44,14 +47,15 @@ def main(argv=None):
     br0 = continuation(hb, "Lambda", 0.2, 2.6, options=opts)
     per_hb0 = (time.perf_counter() - t) / len(br0)
 
-    grid = np.linspace(0.2, 2.6, args.ni_points)
+    grid = np.unique(br.param)[::max(1, args.ni_every)]
     t = time.perf_counter()
     sw = sweep(model, grid, "up", options=IntegrationOptions())
     per_ni = (time.perf_counter() - t) / len(grid)
 
     print(f"HBM branch (R={args.harmonics}, Q={args.time_points}) with Floquet: {n_hb} points, "
           f"{per_hb * 1e3:.3f} ms/point (best of {args.repeat}); without Floquet {per_hb0 * 1e3:.3f} ms/point")
-    print(f"NI sweep up: {len(grid)} points, {per_ni * 1e3:.1f} ms/point")
+    print(f"NI sweep up on the branch's Lambda grid (every {args.ni_every}th value): {len(grid)} points, "
+          f"{per_ni * 1e3:.1f} ms/point")
     print(f"ratio NI/HBM per point: {per_ni / per_hb:.0f}x;  NI on the HBM's {n_hb} points would take "
           f"{per_ni * n_hb:.1f} s vs {best:.3f} s")
     print(f"max Liouville error on the branch: {np.nanmax(br.liouville_error):.2e}")
