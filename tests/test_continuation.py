@@ -245,3 +245,20 @@ def test_locate_false_brackets_without_refining():
     assert all(s.located for s in on.special_points) and not any(s.located for s in off.special_points)
     for a, b in zip(on.special_points, off.special_points):
         assert b.index == a.index and b.param == on.param[a.index]   # the bracket's first point
+
+
+def test_jump_down_fold_staircase_narrows_with_Q():
+    """The sampled dead zone's Jacobian jumps when a sample crosses the clearance, so with fine
+    steps the lower mode-1 fold is a cluster of short folds; the cluster must shrink as Q grows
+    (convergence in Q of the jump-down frequency), while the jump-up fold stays single."""
+    fine = ContinuationOptions(ds=5e-4, ds_max=5e-4)
+    width, centre = {}, {}
+    for Q in (512, 2048):
+        hb = HarmonicBalance(GearTrainModel(gearhbm.load_parameter_set(NAME)), harmonics=3, time_points=Q)
+        f = np.array([s.param for s in folds(continuation(hb, "Lambda", 0.5, 0.9, options=fine))])
+        up, down = f[f > 0.7], f[f < 0.7]
+        assert len(up) == 1 and up[0] == pytest.approx(0.8355, abs=2e-4)
+        assert len(down) >= 1 and np.all(np.abs(down - 0.5665) < 2e-3)
+        width[Q], centre[Q] = np.ptp(down), down.mean()
+    assert width[2048] < 0.2 * width[512]
+    assert abs(centre[2048] - centre[512]) < width[512]
