@@ -155,11 +155,13 @@ def _cmd_check(args) -> int:
 
 def _cmd_verify(args) -> int:
     from .study import verify_study
-    report = verify_study(args.directory, rtol=args.rtol, progress=not args.quiet)
+    if args.jobs < 1:
+        raise ConfigError("--jobs", args.jobs, "an integer >= 1")
+    report = verify_study(args.directory, rtol=args.rtol, progress=not args.quiet, jobs=args.jobs)
     for name, r in report["files"].items():
         state = "ok  " if r["ok"] else "DIFF"
         detail = r.get("message") or f"max diff {r.get('max_rel_diff', 0.0):.2g} of column scale"
-        print(f"  {state} {name:22s} {detail}")
+        print(f"  {state} {name:28s} {detail}")
     print(f"{'verified' if report['ok'] else 'NOT verified'}: {report['directory']} "
           f"(rtol {report['rtol']:g}, rerun {report['rerun_status']} in {report['wall_time_s']:.1f} s)")
     return EXIT_OK if report["ok"] else EXIT_FAILED
@@ -231,6 +233,8 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("verify", help="rerun a study in a temporary folder and compare with its stored results")
     v.add_argument("directory")
     v.add_argument("--rtol", type=float, default=1e-6, help="tolerance relative to each column's scale")
+    v.add_argument("--jobs", "-j", type=int, default=1,
+                   help="worker processes for the cases of a multi-case or bifurcation study (default 1)")
     v.add_argument("--quiet", action="store_true")
     v.set_defaults(func=_cmd_verify)
 

@@ -628,32 +628,39 @@ def compare_tables(stored: dict, new: dict, rtol: float = 1e-6) -> dict:
     return out
 
 
-def verify_study(directory, rtol: float = 1e-6, progress: bool = False) -> dict:
+def verify_study(directory, rtol: float = 1e-6, progress: bool = False, jobs: int = 1) -> dict:
     """Rerun a stored study in a temporary folder and compare every stored CSV with the new one.
 
-    Only the parts with stored results are rerun (figures are not compared: they depend on the
-    fonts and the renderer). Returns a report ``{"ok", "rtol", "files": {name: {...}}, ...}``.
+    Single-case studies rerun only the parts with stored results; multi-case and bifurcation
+    studies rerun everything (``jobs`` worker processes) and compare every stored CSV of every
+    case (a case folder that is not on disk, e.g. not committed, is not compared). Figures are
+    not compared: they depend on the fonts and the renderer. Returns a report
+    ``{"ok", "rtol", "files": {name: {...}}, ...}``.
     """
     directory = Path(directory)
     cfg = load_study(directory)
     directory = cfg.path.parent
-    stored = sorted(p.name for p in (directory / RESULTS).glob("*.csv")) if (directory / RESULTS).is_dir() else []
+    res = directory / RESULTS
+    stored = sorted(p.relative_to(res).as_posix() for p in res.rglob("*.csv")) if res.is_dir() else []
     # Only what the study's stages wrote (the manifest says which): a CSV a side script put in
     # results/ (e.g. a convergence table) is not the study's to reproduce.
     outputs = _read_manifest(directory).get("outputs") or {}
     if outputs:
         stored = [n for n in stored if f"{RESULTS}/{n}" in outputs]
+    # The wall times and workers of a multi-case run are a record of the run, not a result.
+    from .cases import TIMING
+    stored = [n for n in stored if f"{RESULTS}/{n}" != TIMING]
     if not stored:
         raise StudyError(f"{directory} has no stored results/*.csv to verify (run it first)")
     has_hbm = "branch.csv" in stored
     has_ni = any(n.startswith("sweep_") for n in stored)
-    only = None if (has_hbm and has_ni) else ("hbm" if has_hbm else "ni")
+    only = None if (cfg.kind != "single" or (has_hbm and has_ni)) else ("hbm" if has_hbm else "ni")
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="gearhbm-verify-") as tmp:
         tmp = Path(tmp)
         shutil.copy2(cfg.path, tmp / STUDY_FILE)
         # Figures are not compared, so they are not drawn.
-        manifest = run_study(tmp, only=only, force=True, progress=progress, figures=False)
+        manifest = run_study(tmp, only=only, force=True, progress=progress, figures=False, jobs=jobs)
         files = {}
         for name in stored:
             new_path = tmp / RESULTS / name

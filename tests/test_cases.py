@@ -342,3 +342,22 @@ def test_new_keys_are_documented():
     keys = c.BifurcationSection.KEYS + c.STIFFNESS_TABLE_KEYS + ("set", "kind", "name", "label", "--jobs")
     assert not [k for k in keys if f"`{k}`" not in doc and k != "--jobs"]
     assert "--jobs" in doc
+
+
+def test_verify_reruns_every_case_and_names_the_file_that_changed(tmp_path):
+    from gearhbm.study import verify_study
+    from gearhbm.io import read_csv
+    d = write(tmp_path, CASES)
+    run_study(d, progress=False, executor=SerialExecutor())
+    report = verify_study(d, jobs=2)
+    assert report["ok"], report
+    assert {"case_k0.2/branch.csv", "case_b0.5/sweep_up.csv", "case_b0.5/special_points.csv"} <= set(report["files"])
+    f = d / "results" / "case_k0.3" / "branch.csv"
+    cols = read_csv(f)
+    text = f.read_text()
+    old = repr(float(f"{cols['p1_rms'][3]:.12g}"))
+    assert old in text
+    f.write_text(text.replace(old, repr(float(old) * 1.001), 1))
+    report = verify_study(d)
+    assert not report["ok"]
+    assert not report["files"]["case_k0.3/branch.csv"]["ok"] and report["files"]["case_k0.2/branch.csv"]["ok"]
