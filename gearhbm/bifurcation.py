@@ -172,8 +172,9 @@ def compute_chunk(config: dict, directory: str, k: int, lams: list, show: bool =
             "outputs": {r: sha256_file(d / r) for r in outs}, "wall_time_s": round(time.perf_counter() - t0, 3)}
 
 
-def bifurcation_phases(cfg, directory: Path) -> list[list]:
-    """[[start branch task], [chunk tasks]]: the chunks need the branch first."""
+def bifurcation_phases(cfg, directory: Path, show: bool = True) -> list[list]:
+    """[[start branch task], [chunk tasks]]: the chunks need the branch first (``show``: the
+    chunks report their progress)."""
     from .cases import Task
     bif = cfg.bifurcation
     conf = cfg.to_dict()
@@ -185,7 +186,7 @@ def bifurcation_phases(cfg, directory: Path) -> list[list]:
     for k, g in enumerate(chunk_grids(bif), 1):
         h = sha256_text(f"{hbm_hash if bif.start_from == 'hbm_upper' else ''}|{bif.to_dict()}|{k}|"
                         f"{cfg.section_hash('model')}")
-        chunks.append(Task(f"chunk:{k}", h, compute_chunk, (conf, str(directory), k, g.tolist())))
+        chunks.append(Task(f"chunk:{k}", h, compute_chunk, (conf, str(directory), k, g.tolist(), show)))
     phases.append(chunks)
     return phases
 

@@ -648,7 +648,7 @@ def run_parallel_study(cfg, only=None, force=False, progress=True, throw=False, 
         phases = [case_tasks(cfg, directory)]
     else:
         from .bifurcation import bifurcation_phases
-        phases = bifurcation_phases(cfg, directory)     # the start branch, then the chunks
+        phases = bifurcation_phases(cfg, directory, show=bool(progress))   # start branch, then chunks
     tasks = [t for phase in phases for t in phase]
     names = {t.stage for t in tasks} | {"figures", "summary"}
     for name, entry in old_stages.items():

@@ -11,8 +11,13 @@ between successive tangents. Along the branch three test functions are watched:
 * stability: the number of Floquet multipliers outside the unit circle changes; the crossing
   multiplier types it (+1 fold or branch point, -1 period doubling, complex Neimark-Sacker).
 
-Each detected point is located by regula falsi on the arclength from the last point, stored with
-the branch, and the branch keeps every computed point if it ends early (status and message say why).
+Folds and branch points are watched step by step; the Floquet multipliers of all points are
+computed after the branch is traced, in one batched call over the cores, and the stability
+changes between neighbours are then located the same way. Each detected point is located by
+regula falsi (Illinois, with a bisection safeguard) on the arclength of its step, stored with the
+branch, and the branch keeps every computed point if it ends early (status and message say why).
+Each Newton iterate is one CasADi call: residual, Jacobian and the solution of the bordered
+system for both the Newton step and the tangent.
 """
 from __future__ import annotations
 

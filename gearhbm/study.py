@@ -652,6 +652,9 @@ def verify_study(directory, rtol: float = 1e-6, progress: bool = False, jobs: in
     stored = [n for n in stored if f"{RESULTS}/{n}" != TIMING]
     if not stored:
         raise StudyError(f"{directory} has no stored results/*.csv to verify (run it first)")
+    # CSVs the figures stage computes (e.g. the HB overlay of a bifurcation diagram) need it rerun.
+    fig_outputs = ((_read_manifest(directory).get("stages") or {}).get("figures") or {}).get("outputs") or {}
+    draw = any(f"{RESULTS}/{n}" in fig_outputs for n in stored)
     has_hbm = "branch.csv" in stored
     has_ni = any(n.startswith("sweep_") for n in stored)
     only = None if (cfg.kind != "single" or (has_hbm and has_ni)) else ("hbm" if has_hbm else "ni")
@@ -659,8 +662,8 @@ def verify_study(directory, rtol: float = 1e-6, progress: bool = False, jobs: in
     with tempfile.TemporaryDirectory(prefix="gearhbm-verify-") as tmp:
         tmp = Path(tmp)
         shutil.copy2(cfg.path, tmp / STUDY_FILE)
-        # Figures are not compared, so they are not drawn.
-        manifest = run_study(tmp, only=only, force=True, progress=progress, figures=False, jobs=jobs)
+        # Figures are not compared, so they are not drawn unless that stage also writes a CSV.
+        manifest = run_study(tmp, only=only, force=True, progress=progress, figures=draw, jobs=jobs)
         files = {}
         for name in stored:
             new_path = tmp / RESULTS / name
