@@ -485,12 +485,18 @@ class _Rows:
                 return float(np.sort(np.abs(mu))[::-1][k] - 1 - tol)
             if locate:
                 sp = self._locate("stability", ya, ta, ds, correct, opts, psi, index)
-                fr = self.stability(np.concatenate([sp.x, [sp.param]]))
             else:
                 sp = SpecialPoint(kind="stability", index=index, param=float(ya[-1]), x=ya[:-1].copy(),
                                   rms=paper_rms(_amps(self.hb, ya[:-1])), located=False)
-                fr = fa
-            mu = fr.multipliers[np.argmin(np.abs(np.abs(fr.multipliers) - 1))]
+            if sp.located:
+                fr = self.stability(np.concatenate([sp.x, [sp.param]]))
+                mu = fr.multipliers[np.argmin(np.abs(np.abs(fr.multipliers) - 1))]
+            else:
+                # Only bracketed: the crossing multiplier is the one outside the unit circle
+                # nearest to it at the unstable end (as in crossing_between).
+                mus = (fb if nb > na else fa).multipliers
+                outside = mus[np.abs(mus) > 1 + tol]
+                mu = outside[np.argmin(np.abs(outside))]
             kind = classify_crossing(mu)
             sp.multiplier = complex(mu)
             if kind == "fold":

@@ -262,3 +262,28 @@ def test_jump_down_fold_staircase_narrows_with_Q():
         width[Q], centre[Q] = np.ptp(down), down.mean()
     assert width[2048] < 0.2 * width[512]
     assert abs(centre[2048] - centre[512]) < width[512]
+
+
+def test_ctrl_c_keeps_the_points_with_their_stability():
+    """Stability is computed after tracing: an interrupted branch still gets the multipliers of
+    every point it has, and its stability changes bracketed (not refined)."""
+    from gearhbm.continuation import ContinuationInterrupted
+    from gearhbm.floquet import FloquetOptions
+    hb = HarmonicBalance(GearTrainModel(gearhbm.load_parameter_set(NAME)), harmonics=3, time_points=128)
+    full = continuation(hb, "Lambda", 1.0, 2.2, stability=FloquetOptions())
+    calls = {"n": 0}
+
+    def progress(lam, n):
+        calls["n"] += 1
+        if lam > 1.9:
+            raise KeyboardInterrupt
+    with pytest.raises(ContinuationInterrupted) as info:
+        continuation(hb, "Lambda", 1.0, 2.2, stability=FloquetOptions(), progress=progress)
+    br = info.value.branch
+    assert br.status == "interrupted" and 1.9 < br.param[-1] < 2.0
+    n = len(br.param)
+    assert br.multipliers.shape == (n, 4) and br.stable.shape == (n,)
+    np.testing.assert_array_equal(br.multipliers, full.multipliers[:n])     # same points, same bits
+    pd = [s for s in br.special_points if s.kind == "period_doubling"]
+    assert len(pd) == 1 and not pd[0].located                               # 1.736, bracketed only
+    assert abs(pd[0].param - 1.736) < 0.05
