@@ -116,6 +116,7 @@ class _Problem:
         """
         if self._step is None:
             self._step = _step_evaluator(self.hb, self._along_lambda)
+        self.hb.n_jacobian += 1
         nr, arc, sol, J = self._step(y, t, y_pred, self.base, self.dir)
         n1 = self.n + 1
         return float(nr[0]), float(arc[0]), sol[:n1], sol[n1:], J.reshape(self.n, n1, order="F")

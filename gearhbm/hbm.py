@@ -123,6 +123,9 @@ class HarmonicBalance:
         self._jac_lam_call = _Evaluator(self._f_jac_lam, [self.n, m], [self.n, self.n * self.n, self.n])
         self._e_lambda = np.zeros(m)
         self._e_lambda[0] = 1.0
+        # Evaluations made through this instance (continuation's fused corrector steps count as
+        # Jacobians too): what the optimizer reports as its cost.
+        self.n_residual = self.n_jacobian = 0
 
     # --- construction ---------------------------------------------------------------------------
     def fundamental(self, Lambda):
@@ -232,10 +235,12 @@ class HarmonicBalance:
 
     # --- evaluation -----------------------------------------------------------------------------
     def residual(self, x, P) -> np.ndarray:
+        self.n_residual += 1
         return self._res_call(x, P)[0]
 
     def jacobian(self, x, P, dP=None):
         """Residual, d r/d x (exact) and, if dP is given, the directional derivative (d r/d P) dP."""
+        self.n_jacobian += 1
         if dP is not None and dP[0] == 1.0 and np.array_equal(dP, self._e_lambda):
             r, J, jp = self._jac_lam_call(x, P)       # continuation in Lambda: closed form
         else:

@@ -140,23 +140,33 @@ class NlpOptions:
 class EvalCounter:
     """Counts HB residual and Jacobian evaluations of one HarmonicBalance instance.
 
-    Wraps the instance's bound methods (continuation and Newton call them through the instance),
-    so the same count covers continuation, Newton solves and our own calls.
+    Reads the instance's own counters (every residual and Jacobian evaluation, including the
+    fused corrector steps of continuation, increments them), so the same count covers
+    continuation, Newton solves and our own calls; ``residual`` and ``jacobian`` also take the
+    evaluations made through other Functions (the peak systems) added by hand.
     """
 
     def __init__(self, hb):
-        self.residual = self.jacobian = 0
+        self.hb = hb
+        self._r0, self._j0 = hb.n_residual, hb.n_jacobian
+        self.extra_residual = self.extra_jacobian = 0
         self.nlp_residual = self.nlp_jacobian = 0
-        r0, j0 = hb.residual, hb.jacobian
 
-        def residual(*a, **k):
-            self.residual += 1
-            return r0(*a, **k)
+    @property
+    def residual(self) -> int:
+        return self.hb.n_residual - self._r0 + self.extra_residual
 
-        def jacobian(*a, **k):
-            self.jacobian += 1
-            return j0(*a, **k)
-        hb.residual, hb.jacobian = residual, jacobian
+    @residual.setter
+    def residual(self, value: int):
+        self.extra_residual += value - self.residual
+
+    @property
+    def jacobian(self) -> int:
+        return self.hb.n_jacobian - self._j0 + self.extra_jacobian
+
+    @jacobian.setter
+    def jacobian(self, value: int):
+        self.extra_jacobian += value - self.jacobian
 
     @property
     def total(self) -> int:
