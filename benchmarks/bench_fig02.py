@@ -23,13 +23,15 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--harmonics", type=int, default=3)
     ap.add_argument("--time-points", type=int, default=512)
+    ap.add_argument("--aft", default="sampled", choices=("sampled", "resolved"),
+                    help="AFT quadrature (resolved: with the crossing correction; try --time-points 128)")
     ap.add_argument("--ni-every", type=int, default=5,
                     help="NI on every K-th Lambda of the branch (1: all of them, about 20 s)")
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args(argv)
 
     model = gearhbm.GearTrainModel(gearhbm.load_parameter_set("al-shyyab-kahraman-2005"))
-    hb = HarmonicBalance(model, args.harmonics, args.time_points)
+    hb = HarmonicBalance(model, args.harmonics, args.time_points, aft=args.aft)
     opts = ContinuationOptions(ds=0.01, ds_max=0.05)
     stab = FloquetOptions()
     continuation(hb, "Lambda", 0.2, 2.6, options=opts, stability=stab)  # warm-up: JIT of every level, caches
@@ -52,7 +54,7 @@ def main(argv=None):
     sw = sweep(model, grid, "up", options=IntegrationOptions())
     per_ni = (time.perf_counter() - t) / len(grid)
 
-    print(f"HBM branch (R={args.harmonics}, Q={args.time_points}) with Floquet: {n_hb} points, "
+    print(f"HBM branch (R={args.harmonics}, Q={args.time_points}, aft {args.aft}) with Floquet: {n_hb} points, "
           f"{per_hb * 1e3:.3f} ms/point (best of {args.repeat}); without Floquet {per_hb0 * 1e3:.3f} ms/point")
     print(f"NI sweep up on the branch's Lambda grid (every {args.ni_every}th value): {len(grid)} points, "
           f"{per_ni * 1e3:.1f} ms/point")

@@ -445,19 +445,29 @@ class HbmSection:
     smoothing: float = 0.0
     rms_harmonics: int = 3
     period_multiple: int = 1
+    aft: str = "sampled"
 
     @classmethod
     def from_dict(cls, d: dict) -> "HbmSection":
+        from .hbm import AFT_RULES
         _check_keys("hbm", d, tuple(f.name for f in dataclasses.fields(cls)))
         R = _integer("hbm.harmonics", d.get("harmonics", cls.harmonics), ge=1)
         Q = _integer("hbm.time_points", d.get("time_points", cls.time_points), ge=2 * R + 1)
-        return cls(harmonics=R, time_points=Q,
-                   smoothing=_number("hbm.smoothing", d.get("smoothing", cls.smoothing), ge=0),
+        smoothing = _number("hbm.smoothing", d.get("smoothing", cls.smoothing), ge=0)
+        aft = _string("hbm.aft", d.get("aft", cls.aft), AFT_RULES)
+        if aft == "resolved" and smoothing > 0:
+            raise ConfigError("hbm.aft", aft, "'sampled' when smoothing > 0 (the crossing correction "
+                                              "is for the kinks of the exact dead zone)")
+        return cls(harmonics=R, time_points=Q, smoothing=smoothing,
                    rms_harmonics=_integer("hbm.rms_harmonics", d.get("rms_harmonics", cls.rms_harmonics), ge=1),
-                   period_multiple=_integer("hbm.period_multiple", d.get("period_multiple", 1), ge=1))
+                   period_multiple=_integer("hbm.period_multiple", d.get("period_multiple", 1), ge=1),
+                   aft=aft)
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        d = dataclasses.asdict(self)
+        if d["aft"] == "sampled":
+            del d["aft"]          # the default: config hashes of existing studies stay the same
+        return d
 
 
 _LAMBDA_NAMES = ("Lambda", "Omega")

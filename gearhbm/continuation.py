@@ -129,7 +129,7 @@ def _step_evaluator(hb: HarmonicBalance, along_lambda: bool):
     """Evaluator of the fused corrector step for this HB shape (built once per process)."""
     import casadi as ca
     from .hbm import _Evaluator
-    key = (hb.model.shape, hb.R, hb.Q, hb.m, along_lambda)
+    key = (hb.model.shape, hb.R, hb.Q, hb.m, hb.aft, along_lambda)
     f = _STEP_CACHE.get(key)
     n, m = hb.n, hb.model.layout.size
     if f is None:

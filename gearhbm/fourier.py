@@ -138,3 +138,14 @@ def product_operator(R: int) -> np.ndarray:
                 weight = 1.0 if k == 0 else 0.5
                 T[a, b, slot(k, kind)] += fac * c * weight
     return T.reshape(nc * nc, nw)
+
+
+def shift_matrix(R: int, h: float) -> np.ndarray:
+    """S (2R+1 x 2R+1) with S @ coefficients of x(tau) = coefficients of x(tau + h); exact."""
+    S = np.zeros((2 * R + 1, 2 * R + 1))
+    S[0, 0] = 1.0
+    for k in range(1, R + 1):
+        c, s = np.cos(k * h), np.sin(k * h)
+        i, j = 2 * k - 1, 2 * k
+        S[i, i], S[i, j], S[j, i], S[j, j] = c, s, -s, c
+    return S

@@ -24,10 +24,12 @@ import numpy as np
 from . import fourier
 from .errors import ConfigError, ConvergenceError
 from .clearance import dead_zone
+from .crossing import dead_zone_gaps
 from .model import GearTrainModel
 from .results import contact_regime, paper_rms
 
 _CACHE: dict = {}
+AFT_RULES = ("sampled", "resolved")
 
 
 @dataclass
@@ -94,13 +96,23 @@ class HarmonicBalance:
     time_points : Q, AFT samples per period; must be >= 2R+1. The sampled dead zone has harmonics
         of every order, so Q should be generous (Q >= 256 for R = 3; DESIGN.md section 3).
     period_multiple : m, 1 for period-one motions, 2 for period-two, ...
+    aft : "sampled" (the trapezoid rule on the Q samples) or "resolved" (the same plus the
+        crossing correction of ``gearhbm.crossing``: the samples' clearance is corrected on the
+        intervals where the orbit crosses +-b, which makes the residual smooth; exact dead zone
+        only).
     """
 
     def __init__(self, model: GearTrainModel, harmonics: int = 3, time_points: int = 256,
-                 period_multiple: int = 1):
+                 period_multiple: int = 1, aft: str = "sampled"):
         fourier.check_sizes(harmonics, time_points)
         if not isinstance(period_multiple, (int, np.integer)) or period_multiple < 1:
             raise ConfigError("hbm.period_multiple", period_multiple, "an integer >= 1")
+        if aft not in AFT_RULES:
+            raise ConfigError("hbm.aft", aft, f"one of {', '.join(repr(a) for a in AFT_RULES)}")
+        if aft == "resolved" and model.shape.smooth:
+            raise ConfigError("hbm.aft", aft, "'sampled' when smoothing > 0 (the crossing correction "
+                                              "is for the kinks of the exact dead zone)")
+        self.aft = aft
         self.model = model
         self.R, self.Q, self.m = int(harmonics), int(time_points), int(period_multiple)
         sh = model.shape
@@ -112,7 +124,7 @@ class HarmonicBalance:
         self.n_mesh = sh.n_mesh
         self.nc = 2 * self.R + 1
         self.n = self.n_mesh * self.nc
-        key = (sh, self.R, self.Q, self.m)
+        key = (sh, self.R, self.Q, self.m, self.aft)
         if key not in _CACHE:
             _CACHE[key] = self._build()
         self._f_res, self._f_jac, self._f_jac_p, self._f_jac_lam, self._sym = _CACHE[key]
@@ -165,6 +177,12 @@ class HarmonicBalance:
         slope_f = ca.Function("slope", [ps, Bs] + ([es] if sh.smooth else []),
                               [ca.reshape(ca.diag(ca.jacobian(ca.vec(gs), ca.vec(ps))), Q, L)])
         slope = slope_f(p, B, *([eps] if sh.smooth else []))
+        if self.aft == "resolved":
+            # Chord gaps of each interval [q, q+1] (cyclic): alpha corrects sample q, beta q+1.
+            nxt = list(range(1, Q)) + [0]
+            prv = [Q - 1] + list(range(Q - 1))
+            al, be, da0, da1, db0, db1 = dead_zone_gaps(p, p[nxt, :], B)
+            g = g + al + be[prv, :]
         G = ca.mtimes(A, kap * g)                                                    # nc x L
         k = fourier.harmonic_orders(R)
         scale = 1 / (1 + (ca.DM(k) * w0) ** 2)
@@ -181,9 +199,22 @@ class HarmonicBalance:
         # d(A[kappa g(E x_j)])/dx_j = A diag(kappa_j g'_j) E.
         # A diag(w) E is assembled from the 4R+1 discrete Fourier coefficients of w (exact, see
         # fourier.product_operator): ~4x cheaper than the Q-point triple product.
-        wc = ca.mtimes(ca.DM(fourier.analysis_matrix(2 * R, Q)), kap * slope)      # 4R+1 x L
+        A2 = ca.DM(fourier.analysis_matrix(2 * R, Q))
         T = ca.DM(fourier.product_operator(R))
-        M = ca.horzcat(*[ca.reshape(ca.mtimes(T, wc[:, j]), nc, nc).T for j in range(L)])
+
+        def products(w):         # [A diag(w[:, c]) E for each column c of w] (Q x C weights)
+            wc = ca.mtimes(A2, w)                                                    # 4R+1 x C
+            return [ca.reshape(ca.mtimes(T, wc[:, c]), nc, nc).T for c in range(w.shape[1])]
+        if self.aft == "resolved":
+            # g_hat_q depends on p_q-1, p_q and p_q+1; a neighbour's sample is E shifted by one
+            # step, E S(+-h) with the exact shift matrix S, so each term is a product operator.
+            h = 2 * np.pi / Q
+            Sp, Sm = ca.DM(fourier.shift_matrix(R, h)), ca.DM(fourier.shift_matrix(R, -h))
+            ops = products(ca.horzcat(kap * (slope + da0 + db1[prv, :]), kap * da1, kap * db0[prv, :]))
+            M = ca.horzcat(*[ops[j] + ca.mtimes(ops[L + j], Sp) + ca.mtimes(ops[2 * L + j], Sm)
+                             for j in range(L)])
+        else:
+            M = ca.horzcat(*products(kap * slope))
         Jx = (ca.kron(ca.DM.eye(L), w0**2 * ca.DM(D @ D)) + ca.kron(C, w0 * ca.DM(D))
               + ca.kron(W, ca.DM.ones(nc, nc)) * ca.repmat(M, L, 1))
         Jx = Jx * ca.repmat(ca.repmat(scale, L, 1), 1, self.n)

@@ -72,7 +72,9 @@ class OptimizationStudy:
         from .hbm import HarmonicBalance
         h = self.base.hbm
         model = build_model(self.base, smoothing=smoothing)
-        hb = HarmonicBalance(model, harmonics=h.harmonics, time_points=h.time_points)
+        # The crossing correction is for the exact dead zone; a smoothed NLP model samples.
+        hb = HarmonicBalance(model, harmonics=h.harmonics, time_points=h.time_points,
+                             aft="sampled" if model.shape.smooth else h.aft)
         space = DesignSpace(model.layout, model.P(1.0), self.variables)
         c = self.base.continuation
         opts = c.make_options() if smoothing is None else ContinuationOptions(

@@ -210,7 +210,7 @@ def _run_hbm(cfg: StudyConfig, directory: Path, show: bool, sub: str = RESULTS):
     c = cfg.continuation
     model = build_model(cfg)
     hb = HarmonicBalance(model, harmonics=cfg.hbm.harmonics, time_points=cfg.hbm.time_points,
-                         period_multiple=cfg.hbm.period_multiple)
+                         period_multiple=cfg.hbm.period_multiple, aft=cfg.hbm.aft)
     bar = Progress("hbm", c.parameter, c.start, c.stop, enabled=None if show else False)
     kwargs = dict(parameter=c.parameter, start=c.start, stop=c.stop, options=c.make_options(),
                   stability=cfg.stability.make_options(), progress=_guarded(bar.continuation_callback))
