@@ -94,7 +94,8 @@ class HarmonicBalance:
     model : GearTrainModel
     harmonics : R, number of harmonics of the fundamental w0 = Lambda / (q m).
     time_points : Q, AFT samples per period; must be >= 2R+1. The sampled dead zone has harmonics
-        of every order, so Q should be generous (Q >= 256 for R = 3; DESIGN.md section 3).
+        of every order, so Q should be generous: on the Fig. 2 case Q = 512 for R = 3 with
+        aft="sampled" (Q = 256 still gives a zig-zag of folds), Q = 128 with aft="resolved".
     period_multiple : m, 1 for period-one motions, 2 for period-two, ...
     aft : "sampled" (the trapezoid rule on the Q samples) or "resolved" (the same plus the
         crossing correction of ``gearhbm.crossing``: the samples' clearance is corrected on the
