@@ -693,14 +693,16 @@ class Floquet:
             idx = np.flatnonzero(levels == lev)
             for c0 in range(0, len(idx), self.BATCH):
                 chunk = idx[c0:c0 + self.BATCH]
-                f = self._batch_function(int(lev), len(chunk), threads)
+                xb, pb, mb, ev = self._batch_function(int(lev), len(chunk), threads)
+                xb[:] = X[chunk].ravel()          # column-major (n_x, size): orbit after orbit
+                pb[:] = Ps[chunk].ravel()
                 try:
-                    Ms = np.asarray(f(X[chunk].T, Ps[chunk].T))
+                    ev()      # through a FunctionBuffer: the GIL is released while it runs
                 except RuntimeError as err:
                     raise ConvergenceError(f"Floquet rk4 integration failed: {str(err).splitlines()[-1]}") from None
-                Ms = Ms.reshape(n2, len(chunk), n2)               # horzcat of the matrices
+                Ms = mb.reshape(n2, len(chunk) * n2, order="F")     # horzcat of the matrices
                 for j, i in enumerate(chunk):
-                    M = np.ascontiguousarray(Ms[:, j, :])
+                    M = Ms[:, j * n2:(j + 1) * n2].copy()
                     if not math.isfinite(M.sum()):
                         raise ConvergenceError("Floquet monodromy matrix is not finite")
                     out[i] = self._result(M, Ps[i])
@@ -715,5 +717,11 @@ class Floquet:
             base = _function(self.shape, self.R, self.m, opts, self.slope)
             f = base.map(size, "serial") if threads == 1 or size == 1 else \
                 base.map(size, "thread", min(threads, size))
-            self._maps[key] = f
-        return f
+            n2 = 2 * self.n_mesh
+            xb, pb, mb = np.zeros(self.n_x * size), np.zeros(self.layout.size * size), np.zeros(n2 * n2 * size)
+            buf, ev = f.buffer()
+            buf.set_arg(0, memoryview(xb))
+            buf.set_arg(1, memoryview(pb))
+            buf.set_res(0, memoryview(mb))
+            f = self._maps[key] = (xb, pb, mb, ev, buf, f)    # buf and f must outlive ev
+        return f[:4]
