@@ -16,7 +16,7 @@ from gearhbm.floquet import FloquetOptions
 from gearhbm.hbm import HarmonicBalance
 from gearhbm.io import write_rows_csv
 
-CASES = [  # (label, convention, R, Q, eps)
+CASES = [  # (label, convention, R, Q, eps[, aft]); aft "sampled" unless given
     ("paper R=3 Q=256", "paper", 3, 256, 0.0),
     ("paper R=3 Q=512", "paper", 3, 512, 0.0),
     ("paper R=3 Q=1024", "paper", 3, 1024, 0.0),
@@ -28,6 +28,10 @@ CASES = [  # (label, convention, R, Q, eps)
     ("paper R=3 Q=512 eps=1e-2", "paper", 3, 512, 1e-2),
     ("paper R=3 Q=512 eps=1e-3", "paper", 3, 512, 1e-3),
     ("paper R=3 Q=512 eps=1e-4", "paper", 3, 512, 1e-4),
+    ("paper R=3 Q=128 resolved", "paper", 3, 128, 0.0, "resolved"),
+    ("paper R=3 Q=256 resolved", "paper", 3, 256, 0.0, "resolved"),
+    ("paper R=3 Q=512 resolved", "paper", 3, 512, 0.0, "resolved"),
+    ("paper R=9 Q=512 resolved", "paper", 9, 512, 0.0, "resolved"),
     ("physical R=3 Q=512", "physical", 3, 512, 0.0),
     ("physical R=9 Q=1024", "physical", 9, 1024, 0.0),
 ]
@@ -35,10 +39,11 @@ CASES = [  # (label, convention, R, Q, eps)
 
 def main():
     rows = []
-    for label, conv, R, Q, eps in CASES:
+    for label, conv, R, Q, eps, *rule in CASES:
+        aft = rule[0] if rule else "sampled"
         model = gearhbm.GearTrainModel(gearhbm.load_parameter_set("al-shyyab-kahraman-2005", convention=conv),
                                        smoothing=eps)
-        hb = HarmonicBalance(model, R, Q)
+        hb = HarmonicBalance(model, R, Q, aft=aft)
         t = time.perf_counter()
         br = continuation(hb, "Lambda", 0.2, 2.6, options=ContinuationOptions(ds=0.01, ds_max=0.05),
                           stability=FloquetOptions())
@@ -47,7 +52,7 @@ def main():
         for s in br.special_points:
             sp.setdefault(s.kind, []).append(round(s.param, 4))
         sep = br.param[np.argmax(np.max(br.contact, axis=1) > 0)]
-        row = {"case": label, "convention": conv, "R": R, "Q": Q, "eps": eps, "points": len(br),
+        row = {"case": label, "convention": conv, "R": R, "Q": Q, "eps": eps, "aft": aft, "points": len(br),
                "folds": " ".join(map(str, sorted(sp.get("fold", [])))),
                "period_doubling": " ".join(map(str, sorted(sp.get("period_doubling", [])))),
                "neimark_sacker": " ".join(map(str, sorted(sp.get("neimark_sacker", [])))),
