@@ -441,7 +441,7 @@ class HbmSection:
     """[hbm]: the harmonic-balance discretization."""
 
     harmonics: int = 3
-    time_points: int = 256
+    time_points: int = 512
     smoothing: float = 0.0
     rms_harmonics: int = 3
     period_multiple: int = 1

@@ -103,7 +103,7 @@ class HarmonicBalance:
         only).
     """
 
-    def __init__(self, model: GearTrainModel, harmonics: int = 3, time_points: int = 256,
+    def __init__(self, model: GearTrainModel, harmonics: int = 3, time_points: int = 512,
                  period_multiple: int = 1, aft: str = "sampled"):
         fourier.check_sizes(harmonics, time_points)
         if not isinstance(period_multiple, (int, np.integer)) or period_multiple < 1:
