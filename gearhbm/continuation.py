@@ -453,7 +453,8 @@ class _Rows:
         if not fold and self._bp_sign(ya, Ja, ta) != self._bp_sign(yb, Jb, tb):
             out.append(self._locate("branch_point", ya, ta, ds, correct, opts,
                                     lambda y, J, t: np.linalg.det(np.vstack([J, t[None, :]])), index))
-        self.steps.append((index, ya.copy(), ta.copy(), ds, out[0] if fold else None))
+        if self.floq is not None:     # what finish() needs to locate a stability change here
+            self.steps.append((index, ya.copy(), ta.copy(), ds, out[0] if fold else None))
         return out
 
     def finish(self, correct, opts, locate: bool = True):
