@@ -336,8 +336,12 @@ class LocalExecutor(Executor):
 
     def __init__(self, jobs: int):
         self.jobs = jobs
+        # The cores are shared out among the workers: a worker's batched Floquet calls get
+        # cores / jobs threads (oversubscribed threads measured 6 % slower on a 400-case grid).
+        threads = max(1, (os.cpu_count() or 1) // jobs)
         self._pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
-                                            max_tasks_per_child=None)
+                                            max_tasks_per_child=None, initializer=_init_worker,
+                                            initargs=(threads,))
 
     def submit(self, fn, *args):
         return self._pool.submit(fn, *args)
@@ -347,6 +351,11 @@ class LocalExecutor(Executor):
 
     def shutdown(self, cancel: bool = False) -> None:
         self._pool.shutdown(wait=True, cancel_futures=cancel)
+
+
+def _init_worker(threads: int) -> None:
+    from .floquet import THREADS_ENV
+    os.environ[THREADS_ENV] = str(threads)
 
 
 _ADDRESS = re.compile(r"^(tcp|tls)://[^\s/:]+:\d{1,5}$")

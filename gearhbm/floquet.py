@@ -56,6 +56,7 @@ _log = logging.getLogger(__name__)
 
 METHODS = ("rk4", "cvodes")
 AUTO_SAMPLE_EPS = 0.01   # smoothing from which slope="auto" samples g' (see FloquetOptions)
+THREADS_ENV = "GEARHBM_THREADS"   # threads = 0 means this many (set in case workers), else one per core
 CROSSINGS = ("fold", "period_doubling", "neimark_sacker")
 
 
@@ -102,7 +103,8 @@ class FloquetOptions:
     refine : double the RK4 steps (once per factor 2) while Lambda < 0.3 omega_max, so that the
         step resolves the fastest linear mode at low mesh frequency (see ``Floquet.level``).
     threads : threads of the batched evaluation (``Floquet.analyse_batch``, used for the points
-        of a continuation branch); 0 = one per core. The numbers do not depend on it.
+        of a continuation branch); 0 = one per core, or the GEARHBM_THREADS environment variable
+        (the workers of ``--jobs N`` get cores / N). The numbers do not depend on it.
     """
 
     method: str = "rk4"
@@ -683,7 +685,9 @@ class Floquet:
         n = X.shape[0]
         if threads is None:
             threads = self.options.threads
-        threads = max(1, min(self.BATCH, threads or (os.cpu_count() or 1)))
+        if not threads:
+            threads = int(os.environ.get(THREADS_ENV, "0") or 0) or (os.cpu_count() or 1)
+        threads = max(1, min(self.BATCH, threads))
         if self.options.method != "rk4" or n == 1:
             return [self.analyse_trusted(x, P) for x, P in zip(X, Ps)]
         levels = np.array([self.level(P) for P in Ps])
