@@ -358,6 +358,12 @@ def _init_worker(threads: int) -> None:
     os.environ[THREADS_ENV] = str(threads)
 
 
+def _run_single_threaded(fn, *args):
+    """Run a task with one thread for its batched CasADi calls (a Dask worker per core)."""
+    _init_worker(1)
+    return fn(*args)
+
+
 _ADDRESS = re.compile(r"^(tcp|tls)://[^\s/:]+:\d{1,5}$")
 
 
@@ -378,7 +384,8 @@ class DaskExecutor(Executor):
         self._futures = []
 
     def submit(self, fn, *args):
-        fut = self._client.submit(fn, *args, pure=False)
+        # One worker per core is the layout asked for above: one Floquet thread per task too.
+        fut = self._client.submit(_run_single_threaded, fn, *args, pure=False)
         self._futures.append(fut)
         return fut
 
