@@ -148,7 +148,8 @@ def _cmd_check(args) -> int:
         elif cfg.kind == "bifurcation":
             stages = [f"bifurcation {cfg.bifurcation.start:g}..{cfg.bifurcation.stop:g} "
                       f"in {cfg.bifurcation.chunks} chunk(s)"]
-        print(f"{cfg.path}: ok ({p.n_mesh} mesh(es), R = {cfg.hbm.harmonics}, Q = {cfg.hbm.time_points}, "
+        print(f"{cfg.path}: ok ({p.n_mesh} mesh(es), R = {cfg.hbm.harmonics}, Q = {cfg.hbm.time_points}"
+              f"{' (resolved AFT)' if cfg.hbm.aft == 'resolved' else ''}, "
               f"{c.parameter} {c.start:g}..{c.stop:g}; stages {', '.join(stages)})")
     return EXIT_OK
 
