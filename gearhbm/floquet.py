@@ -60,6 +60,17 @@ THREADS_ENV = "GEARHBM_THREADS"   # threads = 0 means this many (set in case wor
 CROSSINGS = ("fold", "period_doubling", "neimark_sacker")
 
 
+def _env_threads() -> int:
+    """GEARHBM_THREADS as a positive integer, or 0 (unset or not a positive integer: logged)."""
+    v = os.environ.get(THREADS_ENV, "").strip()
+    if not v:
+        return 0
+    if v.isdigit() and int(v) > 0:
+        return int(v)
+    _log.warning("ignoring %s=%r: expected a positive integer", THREADS_ENV, v)
+    return 0
+
+
 def _is_int(v) -> bool:
     return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
@@ -686,7 +697,7 @@ class Floquet:
         if threads is None:
             threads = self.options.threads
         if not threads:
-            threads = int(os.environ.get(THREADS_ENV, "0") or 0) or (os.cpu_count() or 1)
+            threads = _env_threads() or (os.cpu_count() or 1)
         threads = max(1, min(self.BATCH, threads))
         if self.options.method != "rk4" or n == 1:
             return [self.analyse_trusted(x, P) for x, P in zip(X, Ps)]
