@@ -552,13 +552,18 @@ class Floquet:
         s = self.layout.split(np.arange(self.layout.size))
         self._c_diag = np.array([int(s["C"][i][i]) for i in range(self.n_mesh)])
 
+    def _level_function(self, level: int) -> ca.Function:
+        """The RK4 function with steps * 2**level steps per mesh cycle (module cache)."""
+        if level == 0:
+            return self.function
+        opts = replace(self.options, steps=self.options.steps * 2**level)
+        return _function(self.shape, self.R, self.m, opts, self.slope)
+
     def _buffer(self, level: int):
-        """Evaluator of the RK4 function with steps * 2**level steps per mesh cycle (built lazily)."""
+        """Evaluator of the level's RK4 function on this instance's arrays (built lazily)."""
         ev = self._buffers.get(level)
         if ev is None:
-            opts = self.options if level == 0 else replace(self.options, steps=self.options.steps * 2**level)
-            f = self.function if level == 0 else _function(self.shape, self.R, self.m, opts, self.slope)
-            buf, ev = f.buffer()
+            buf, ev = self._level_function(level).buffer()
             buf.set_arg(0, memoryview(self._xb))
             buf.set_arg(1, memoryview(self._Pb))
             buf.set_res(0, memoryview(self._Mb))
@@ -655,8 +660,7 @@ class Floquet:
 
     def analyse(self, x, P) -> FloquetResult:
         """Multipliers, stability and the Liouville accuracy check of one orbit."""
-        x, P = self._load(x, P)
-        return self._result(self._monodromy(x, P), P)
+        return self.analyse_trusted(*self._load(x, P))
 
     def analyse_trusted(self, x, P) -> FloquetResult:
         """analyse() without the input checks, for callers whose x and P are finite arrays of
@@ -717,19 +721,14 @@ class Floquet:
                     raise ConvergenceError(f"Floquet rk4 integration failed: {str(err).splitlines()[-1]}") from None
                 Ms = mb.reshape(n2, len(chunk) * n2, order="F")     # horzcat of the matrices
                 for j, i in enumerate(chunk):
-                    M = Ms[:, j * n2:(j + 1) * n2].copy()
-                    if not math.isfinite(M.sum()):
-                        raise ConvergenceError("Floquet monodromy matrix is not finite")
-                    out[i] = self._result(M, Ps[i])
+                    out[i] = self.result(Ms[:, j * n2:(j + 1) * n2].copy(), Ps[i])
         return out
 
     def _batch_function(self, level: int, size: int, threads: int):
         key = (level, size, threads)
         f = self._maps.get(key)
         if f is None:
-            self._buffer(level)                                # builds (or fetches) the level
-            opts = self.options if level == 0 else replace(self.options, steps=self.options.steps * 2**level)
-            base = _function(self.shape, self.R, self.m, opts, self.slope)
+            base = self._level_function(level)
             f = base.map(size, "serial") if threads == 1 or size == 1 else \
                 base.map(size, "thread", min(threads, size))
             n2 = 2 * self.n_mesh
