@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -370,10 +370,10 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
             if progress is not None:
                 progress(float(y[-1]), rows.n)
     except KeyboardInterrupt:
-        special += rows.finish(correct, opts, locate=False)
+        special += rows.finish(correct, replace(opts, locate=False))   # stop soon: bracket only
         br = rows.branch(parameter, special, "interrupted", "interrupted by the user", t0)
         raise ContinuationInterrupted(br) from None
-    special += rows.finish(correct, opts, locate=opts.locate)
+    special += rows.finish(correct, opts)
     return rows.branch(parameter, special, status, message, t0)
 
 
@@ -457,10 +457,10 @@ class _Rows:
             self.steps.append((index, ya.copy(), ta.copy(), ds, out[0] if fold else None))
         return out
 
-    def finish(self, correct, opts, locate: bool = True):
+    def finish(self, correct, opts):
         """Floquet multipliers of every row, then the stability changes between rows (list).
 
-        ``locate=False`` (an interrupted run) brackets the changes without refining them.
+        With ``opts.locate`` false (also an interrupted run) the changes are bracketed only.
         """
         if self.floq is None or not self.y:
             return []
@@ -485,11 +485,7 @@ class _Rows:
             def psi(y, J, t, k=k):
                 mu = self.stability(y).multipliers
                 return float(np.sort(np.abs(mu))[::-1][k] - 1 - tol)
-            if locate:
-                sp = self._locate("stability", ya, ta, ds, correct, opts, psi, index)
-            else:
-                sp = SpecialPoint(kind="stability", index=index, param=float(ya[-1]), x=ya[:-1].copy(),
-                                  rms=paper_rms(_amps(self.hb, ya[:-1])), located=False)
+            sp = self._locate("stability", ya, ta, ds, correct, opts, psi, index)
             if sp.located:
                 fr = self.stability(np.concatenate([sp.x, [sp.param]]))
                 mu = fr.multipliers[np.argmin(np.abs(np.abs(fr.multipliers) - 1))]
@@ -511,71 +507,69 @@ class _Rows:
         return out
 
     def _locate(self, kind, ya, ta, ds, correct, opts, test, index):
-        """Root of `test` on the arclength s in (0, ds): Illinois with a bisection safeguard.
-
-        Every solve stays on the plane ta . (y - ya) = s of the step being refined, and starts
-        from the nearer bracket end moved along its own tangent: one Newton step instead of
-        two or three from ya + s ta. The exact dead zone makes the HB Jacobian (so the fold and
-        branch-point tests) piecewise constant in x, so the secant can creep; a step that does
-        not halve the bracket within two iterations is replaced by bisection (at most ~2 log2
-        (ds / locate_tol) solves).
-        """
+        """The special point where `test` changes sign in the step (ya, ta, ds): refined when
+        ``opts.locate`` (and the refinement converges), else the step's first point."""
         def at(s, near):
             yn, sn, tn = near
             yp = ya + s * ta
             y, J, t, _ = correct(yn + (s - sn) * tn, ta, yp)
             return y, t, float(test(y, J, t))
+        y, located = ya, False
+        if opts.locate:
+            try:
+                y, located = self._refine(ya, ta, ds, opts, test, at)
+            except (ConvergenceError, np.linalg.LinAlgError):
+                y, located = ya, False
+        return SpecialPoint(kind=kind, index=index, param=float(y[-1]), x=y[:-1].copy(),
+                            rms=paper_rms(_amps(self.hb, y[:-1])), located=located)
+
+    def _refine(self, ya, ta, ds, opts, test, at):
+        """Root of `test` on the arclength s in (0, ds): Illinois with a bisection safeguard.
+
+        Every solve stays on the plane ta . (y - ya) = s of the step being refined, and starts
+        from the nearer bracket end moved along its own tangent: one Newton step instead of
+        two or three from ya + s ta. The exact dead zone makes the HB Jacobian (so the fold and
+        branch-point tests) piecewise constant in x, so the secant can creep; secant steps that
+        do not halve within two iterations are replaced by bisection (at most ~2 log2
+        (ds / locate_tol) solves). Returns (y at the root, located).
+        """
         s_lo, s_hi = 0.0, ds
-        y_hi = None
-        located = False
-        try:
-            if not opts.locate:
-                raise ConvergenceError("location switched off (continuation.locate = false)")
-            _, J0 = self.prob.eval(ya)
-            t_lo = _tangent(J0, ta)
-            f_lo = float(test(ya, J0, t_lo))
-            lo = (ya, 0.0, t_lo)
-            y_hi, t_hi, f_hi = at(s_hi, (ya, 0.0, ta))
-            hi = (y_hi, s_hi, t_hi)
-            steps = [abs(s_hi - s_lo)]
-            staircase = False
-            for _ in range(80):
-                if f_lo * f_hi > 0:
-                    break
-                # On the arclength, not on lam: at a fold lam is stationary while x still moves.
-                if abs(s_hi - s_lo) < opts.locate_tol or f_hi == 0:
-                    located = True
-                    break
-                s = s_hi - f_hi * (s_hi - s_lo) / (f_hi - f_lo) if f_hi != f_lo else None
-                if s is not None and abs(s - s_hi) < 0.5 * opts.locate_tol:
-                    located = True    # the secant has converged onto s_hi from one side
-                    break
-                # Superlinear convergence shrinks the steps fast; steps that do not halve within
-                # two iterations mean the secant creeps (a jump of the test): bisect instead.
-                stalled = staircase or (len(steps) >= 3 and steps[-1] > 0.5 * steps[-3])
-                if stalled or s is None or not (min(s_lo, s_hi) < s < max(s_lo, s_hi)):
-                    s = 0.5 * (s_lo + s_hi)
-                    steps.clear()
-                steps.append(abs(s - s_hi))
-                near = lo if abs(s - s_lo) < abs(s - s_hi) else hi
-                y_m, t_m, f_m = at(s, near)
-                if f_m * f_hi < 0:
-                    s_lo, f_lo, lo = s_hi, f_hi, hi
-                else:
-                    # Two values on one side equal to 1 %: the test is a staircase (a fold of
-                    # the exact dead zone sits where a sample crosses the clearance), so the
-                    # secant carries no information and bisection is the fastest rule.
-                    staircase = staircase or abs(f_m - f_hi) <= 0.01 * abs(f_m)
-                    f_lo *= 0.5   # Illinois: the same end kept, so the secant moves off it
-                s_hi, y_hi, f_hi, hi = s, y_m, f_m, (y_m, s, t_m)
+        _, J0 = self.prob.eval(ya)
+        t_lo = _tangent(J0, ta)
+        f_lo = float(test(ya, J0, t_lo))
+        lo = (ya, 0.0, t_lo)
+        y_hi, t_hi, f_hi = at(s_hi, (ya, 0.0, ta))
+        hi = (y_hi, s_hi, t_hi)
+        steps = [abs(s_hi - s_lo)]
+        staircase = False
+        for _ in range(80):
+            if f_lo * f_hi > 0:
+                return ya, False
+            # On the arclength, not on lam: at a fold lam is stationary while x still moves.
+            if abs(s_hi - s_lo) < opts.locate_tol or f_hi == 0:
+                return y_hi, True
+            s = s_hi - f_hi * (s_hi - s_lo) / (f_hi - f_lo) if f_hi != f_lo else None
+            if s is not None and abs(s - s_hi) < 0.5 * opts.locate_tol:
+                return y_hi, True     # the secant has converged onto s_hi from one side
+            # Superlinear convergence shrinks the steps fast; steps that do not halve within
+            # two iterations mean the secant creeps (a jump of the test): bisect instead.
+            stalled = staircase or (len(steps) >= 3 and steps[-1] > 0.5 * steps[-3])
+            if stalled or s is None or not (min(s_lo, s_hi) < s < max(s_lo, s_hi)):
+                s = 0.5 * (s_lo + s_hi)
+                steps.clear()
+            steps.append(abs(s - s_hi))
+            near = lo if abs(s - s_lo) < abs(s - s_hi) else hi
+            y_m, t_m, f_m = at(s, near)
+            if f_m * f_hi < 0:
+                s_lo, f_lo, lo = s_hi, f_hi, hi
             else:
-                located = True
-        except (ConvergenceError, np.linalg.LinAlgError):
-            located = False
-        yb = y_hi if (located and y_hi is not None) else ya
-        rms = paper_rms(_amps(self.hb, yb[:-1]))
-        return SpecialPoint(kind=kind, index=index, param=float(yb[-1]), x=yb[:-1].copy(),
-                            rms=rms, located=located)
+                # Two values on one side equal to 1 %: the test is a staircase (a fold of
+                # the exact dead zone sits where a sample crosses the clearance), so the
+                # secant carries no information and bisection is the fastest rule.
+                staircase = staircase or abs(f_m - f_hi) <= 0.01 * abs(f_m)
+                f_lo *= 0.5   # Illinois: the same end kept, so the secant moves off it
+            s_hi, y_hi, f_hi, hi = s, y_m, f_m, (y_m, s, t_m)
+        return y_hi, True
 
     def branch(self, parameter, special, status, message, t0) -> Branch:
         Y = np.array(self.y)
