@@ -142,8 +142,8 @@ class EvalCounter:
 
     Reads the instance's own counters (every residual and Jacobian evaluation, including the
     fused corrector steps of continuation, increments them), so the same count covers
-    continuation, Newton solves and our own calls; ``residual`` and ``jacobian`` also take the
-    evaluations made through other Functions (the peak systems) added by hand.
+    continuation, Newton solves and our own calls; evaluations made through other Functions (the
+    peak systems) are added to ``extra_residual`` / ``extra_jacobian``.
     """
 
     def __init__(self, hb):
@@ -156,17 +156,9 @@ class EvalCounter:
     def residual(self) -> int:
         return self.hb.n_residual - self._r0 + self.extra_residual
 
-    @residual.setter
-    def residual(self, value: int):
-        self.extra_residual += value - self.residual
-
     @property
     def jacobian(self) -> int:
         return self.hb.n_jacobian - self._j0 + self.extra_jacobian
-
-    @jacobian.setter
-    def jacobian(self, value: int):
-        self.extra_jacobian += value - self.jacobian
 
     @property
     def total(self) -> int:
@@ -304,8 +296,8 @@ class DesignProblem:
         for _ in range(max_iter):
             F, J, _ = f(z, d)
             F, J = np.asarray(F).ravel(), np.asarray(J)
-            self.counter.residual += 1
-            self.counter.jacobian += 1
+            self.counter.extra_residual += 1
+            self.counter.extra_jacobian += 1
             if np.max(np.abs(F)) < tol:
                 return z[:n], float(z[n]), z[n + 1:]
             dz = np.linalg.lstsq(J, -F, rcond=None)[0]

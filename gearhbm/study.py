@@ -644,7 +644,8 @@ def verify_study(directory, rtol: float = 1e-6, progress: bool = False, jobs: in
     stored = sorted(p.relative_to(res).as_posix() for p in res.rglob("*.csv")) if res.is_dir() else []
     # Only what the study's stages wrote (the manifest says which): a CSV a side script put in
     # results/ (e.g. a convergence table) is not the study's to reproduce.
-    outputs = _read_manifest(directory).get("outputs") or {}
+    stored_manifest = _read_manifest(directory)
+    outputs = stored_manifest.get("outputs") or {}
     if outputs:
         stored = [n for n in stored if f"{RESULTS}/{n}" in outputs]
     # The wall times and workers of a multi-case run are a record of the run, not a result.
@@ -653,7 +654,7 @@ def verify_study(directory, rtol: float = 1e-6, progress: bool = False, jobs: in
     if not stored:
         raise StudyError(f"{directory} has no stored results/*.csv to verify (run it first)")
     # CSVs the figures stage computes (e.g. the HB overlay of a bifurcation diagram) need it rerun.
-    fig_outputs = ((_read_manifest(directory).get("stages") or {}).get("figures") or {}).get("outputs") or {}
+    fig_outputs = ((stored_manifest.get("stages") or {}).get("figures") or {}).get("outputs") or {}
     draw = any(f"{RESULTS}/{n}" in fig_outputs for n in stored)
     has_hbm = "branch.csv" in stored
     has_ni = any(n.startswith("sweep_") for n in stored)
