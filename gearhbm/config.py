@@ -449,15 +449,13 @@ class HbmSection:
 
     @classmethod
     def from_dict(cls, d: dict) -> "HbmSection":
-        from .hbm import AFT_RULES
+        from .hbm import AFT_RULES, check_aft
         _check_keys("hbm", d, tuple(f.name for f in dataclasses.fields(cls)))
         R = _integer("hbm.harmonics", d.get("harmonics", cls.harmonics), ge=1)
         Q = _integer("hbm.time_points", d.get("time_points", cls.time_points), ge=2 * R + 1)
         smoothing = _number("hbm.smoothing", d.get("smoothing", cls.smoothing), ge=0)
-        aft = _string("hbm.aft", d.get("aft", cls.aft), AFT_RULES)
-        if aft == "resolved" and smoothing > 0:
-            raise ConfigError("hbm.aft", aft, "'sampled' when smoothing > 0 (the crossing correction "
-                                              "is for the kinks of the exact dead zone)")
+        aft = _string("hbm.aft", d.get("aft", cls.aft), AFT_RULES)   # with a did-you-mean hint
+        check_aft(aft, smoothing)
         return cls(harmonics=R, time_points=Q, smoothing=smoothing,
                    rms_harmonics=_integer("hbm.rms_harmonics", d.get("rms_harmonics", cls.rms_harmonics), ge=1),
                    period_multiple=_integer("hbm.period_multiple", d.get("period_multiple", 1), ge=1),

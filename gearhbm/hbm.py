@@ -32,6 +32,15 @@ _CACHE: dict = {}
 AFT_RULES = ("sampled", "resolved")
 
 
+def check_aft(aft, smoothing: float) -> None:
+    """ConfigError unless `aft` is an AFT rule usable with this smoothing."""
+    if aft not in AFT_RULES:
+        raise ConfigError("hbm.aft", aft, f"one of {', '.join(repr(a) for a in AFT_RULES)}")
+    if aft == "resolved" and smoothing > 0:
+        raise ConfigError("hbm.aft", aft, "'sampled' when smoothing > 0 (the crossing correction "
+                                          "is for the kinks of the exact dead zone)")
+
+
 @dataclass
 class PeriodicSolution:
     """One harmonic-balance solution."""
@@ -108,11 +117,7 @@ class HarmonicBalance:
         fourier.check_sizes(harmonics, time_points)
         if not isinstance(period_multiple, (int, np.integer)) or period_multiple < 1:
             raise ConfigError("hbm.period_multiple", period_multiple, "an integer >= 1")
-        if aft not in AFT_RULES:
-            raise ConfigError("hbm.aft", aft, f"one of {', '.join(repr(a) for a in AFT_RULES)}")
-        if aft == "resolved" and model.shape.smooth:
-            raise ConfigError("hbm.aft", aft, "'sampled' when smoothing > 0 (the crossing correction "
-                                              "is for the kinks of the exact dead zone)")
+        check_aft(aft, model.smoothing)
         self.aft = aft
         self.model = model
         self.R, self.Q, self.m = int(harmonics), int(time_points), int(period_multiple)
