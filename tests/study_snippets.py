@@ -8,3 +8,22 @@ force = [0.1]
 backlash = [1.0]
 mesh1_stiffness = [[0.2, 0.0]]
 """
+
+
+def coarse_numerics(stop: float = 1.5) -> str:
+    """[hbm], [continuation] (Lambda 0.5 to `stop`) and [stability] coarse enough for a test."""
+    return f"""
+[hbm]
+harmonics = 2
+time_points = 64
+
+[continuation]
+start = 0.5
+stop = {stop}
+ds = 0.05
+ds_max = 0.1
+
+[stability]
+steps = 64
+jit = false
+"""

@@ -16,28 +16,14 @@ from gearhbm.errors import ConfigError
 from gearhbm.results import contact_regime
 from gearhbm.stiffness import contact_ratio_harmonics
 from gearhbm.study import run_study
-from study_snippets import GEAR_PAIR_MODEL
+from study_snippets import GEAR_PAIR_MODEL, coarse_numerics
 
 # One mesh, coarse: every case runs in well under a second.
 BASE = """
 [study]
 name = "tiny cases"
 
-""" + GEAR_PAIR_MODEL + """
-[hbm]
-harmonics = 2
-time_points = 64
-
-[continuation]
-start = 0.5
-stop = 1.5
-ds = 0.05
-ds_max = 0.1
-
-[stability]
-steps = 64
-jit = false
-
+""" + GEAR_PAIR_MODEL + coarse_numerics(1.5) + """
 [figures]
 kinds = ["rms"]
 dpi = 40

@@ -15,28 +15,14 @@ from gearhbm.errors import ConfigError
 from gearhbm.io import read_csv
 from gearhbm.study import run_study
 from gearhbm.summary import branch_summary, stable_count, unstable_bands
-from study_snippets import GEAR_PAIR_MODEL
+from study_snippets import GEAR_PAIR_MODEL, coarse_numerics
 
 # One mesh, coarse: each case runs in a fraction of a second.
 BASE = """
 [study]
 name = "tiny grid"
 
-""" + GEAR_PAIR_MODEL + """
-[hbm]
-harmonics = 2
-time_points = 64
-
-[continuation]
-start = 0.5
-stop = 2.5
-ds = 0.05
-ds_max = 0.1
-
-[stability]
-steps = 64
-jit = false
-
+""" + GEAR_PAIR_MODEL + coarse_numerics(2.5) + """
 [figures]
 kinds = []
 dpi = 40

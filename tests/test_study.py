@@ -15,7 +15,7 @@ from gearhbm.errors import ConfigError
 from gearhbm.io import read_csv, sha256_file
 from gearhbm.progress import Progress
 from gearhbm.study import compare_tables, run_study, verify_study
-from study_snippets import GEAR_PAIR_MODEL
+from study_snippets import GEAR_PAIR_MODEL, coarse_numerics
 
 # One mesh, R = 2, coarse everything: the whole pipeline in well under a second.
 TINY = """
@@ -23,21 +23,7 @@ TINY = """
 name = "tiny"
 description = "single gear pair, coarse"
 
-""" + GEAR_PAIR_MODEL + """
-[hbm]
-harmonics = 2
-time_points = 64
-
-[continuation]
-start = 0.5
-stop = 1.5
-ds = 0.05
-ds_max = 0.1
-
-[stability]
-steps = 64
-jit = false
-
+""" + GEAR_PAIR_MODEL + coarse_numerics(1.5) + """
 [ni]
 sweep = "both"
 step = 0.25
