@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .checks import is_number as _is_number
 from .errors import ConfigError
 from .io import atomic_write_bytes, sha256_file, write_json
 from .progress import _clock, log
@@ -94,10 +95,6 @@ MAX_CASES = 100_000
 def _clean_number(v):
     """12 significant digits: range and sample values print (and hash) the same everywhere."""
     return v if isinstance(v, int) and not isinstance(v, bool) else float(f"{float(v):.12g}")
-
-
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
 def _is_range(v) -> bool:

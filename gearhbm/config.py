@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from . import parameter_sets
+from .checks import is_number as _is_number
 from .errors import ConfigError
 from .gears import CONVENTIONS, GearData
 from .params import ModelParams, as_fraction
@@ -58,10 +59,6 @@ def _check_keys(section: str, table: dict, known) -> None:
             raise ConfigError(f"{section}.{key}" if section else key, value,
                               f"a key of [{section}]: {', '.join(known)}{_suggest(key, known)}"
                               if section else f"a section {', '.join(known)}{_suggest(key, known)}")
-
-
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
 def _number(name, v, *, gt=None, ge=None, lt=None, finite=True) -> float:

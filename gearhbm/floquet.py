@@ -49,6 +49,7 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
+from .checks import is_int as _is_int
 from .errors import ConfigError, ConvergenceError
 from .model import GearTrainModel, Shape, ParameterLayout, clearance, excitation
 
@@ -69,10 +70,6 @@ def _env_threads() -> int:
         return int(v)
     _log.warning("ignoring %s=%r: expected a positive integer", THREADS_ENV, v)
     return 0
-
-
-def _is_int(v) -> bool:
-    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
 
 def _is_pos_float(v) -> bool:

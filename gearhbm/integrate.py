@@ -34,16 +34,13 @@ import casadi as ca
 import numpy as np
 
 from . import fourier
+from .checks import is_int as _is_int
 from .errors import ConfigError, ConvergenceError
 from .results import SweepResult, contact_regime
 
 __all__ = ["IntegrationOptions", "simulate", "steady_state", "sweep", "clear_cache"]
 
 _METHODS = ("adams", "bdf")
-
-
-def _is_int(v) -> bool:
-    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
 
 def _is_num(v) -> bool:
