@@ -13,10 +13,10 @@ import time
 import numpy as np
 
 import gearhbm
-from gearhbm.continuation import ContinuationOptions, continuation
-from gearhbm.floquet import FloquetOptions
-from gearhbm.hbm import HarmonicBalance
-from gearhbm.integrate import IntegrationOptions, sweep
+from gearhbm.numerics.continuation import ContinuationOptions, continuation
+from gearhbm.numerics.floquet import FloquetOptions
+from gearhbm.numerics.hbm import HarmonicBalance
+from gearhbm.numerics.integrate import IntegrationOptions, sweep
 
 
 def main(argv=None):

@@ -15,7 +15,7 @@ import time
 import numpy as np
 
 import gearhbm
-from gearhbm.floquet import Floquet, FloquetOptions, clear_cache
+from gearhbm.numerics.floquet import Floquet, FloquetOptions, clear_cache
 
 
 def per_call(fn, *args, repeat=200, batches=7) -> float:

@@ -26,10 +26,10 @@ import time
 import numpy as np
 
 import gearhbm
-from gearhbm.continuation import ContinuationOptions, continuation
-from gearhbm.floquet import FloquetOptions
-from gearhbm.hbm import HarmonicBalance
-from gearhbm.params import ModelParams
+from gearhbm.numerics.continuation import ContinuationOptions, continuation
+from gearhbm.numerics.floquet import FloquetOptions
+from gearhbm.numerics.hbm import HarmonicBalance
+from gearhbm.model.params import ModelParams
 
 R, W0, W1 = 15, 0.5, 3.0
 

@@ -18,10 +18,14 @@ import tempfile
 import time
 from pathlib import Path
 
-from gearhbm import cases, floquet, hbm
-from gearhbm.cases import SerialExecutor
-from gearhbm.config import load_study
-from gearhbm.study import run_study
+from gearhbm.study import cases
+
+from gearhbm.numerics import floquet
+
+from gearhbm.numerics import hbm
+from gearhbm.study.cases import SerialExecutor
+from gearhbm.study.config import load_study
+from gearhbm.study.runner import run_study
 
 STUDY = """
 [study]

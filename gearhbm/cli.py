@@ -17,8 +17,8 @@ import json
 import sys
 from pathlib import Path
 
-from . import __version__
-from .errors import ConfigError, GearHBMError
+from gearhbm import __version__
+from gearhbm.errors import ConfigError, GearHBMError
 
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -38,8 +38,8 @@ def _fmt(v, digits: int = 6) -> str:
 # --- info ------------------------------------------------------------------------------------------
 def _params_for(target: str, convention: str | None):
     """ModelParams and a description of where they came from (study folder/file or preset)."""
-    from . import parameter_sets
-    from .config import load_study
+    from gearhbm.model import parameter_sets
+    from gearhbm.study.config import load_study
     p = Path(target)
     if p.exists():
         cfg = load_study(p)
@@ -107,11 +107,11 @@ def _cmd_info(args) -> int:
 
 # --- run / check / verify ---------------------------------------------------------------------------
 def _cmd_run(args) -> int:
-    from .optimize_cli import cli_optimize, is_optimization_study
+    from gearhbm.study.optimization import cli_optimize, is_optimization_study
     if is_optimization_study(args.directory):     # `gearhbm run` on an optimization study optimizes
         return cli_optimize(args.directory, force=args.force, quiet=args.quiet)
-    from .study import MANIFEST, run_study, stage_summary
-    from .cases import make_executor
+    from gearhbm.study.runner import MANIFEST, run_study, stage_summary
+    from gearhbm.study.cases import make_executor
     if args.jobs < 1:
         raise ConfigError("--jobs", args.jobs, "an integer >= 1")
     executor = make_executor(args.jobs, args.scheduler) if args.scheduler else None
@@ -129,8 +129,8 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_check(args) -> int:
-    from .study import check_study
-    from .optimize_cli import is_optimization_study, load_optimization
+    from gearhbm.study.runner import check_study
+    from gearhbm.study.optimization import is_optimization_study, load_optimization
     for d in args.directories:
         if is_optimization_study(d):
             st = load_optimization(d)
@@ -140,7 +140,7 @@ def _cmd_check(args) -> int:
             continue
         cfg = check_study(d)
         p = cfg.params()
-        from .study import _plan
+        from gearhbm.study.runner import _plan
         stages = _plan(cfg, None)     # the same list `gearhbm run` would run
         c = cfg.continuation
         if cfg.kind == "cases":
@@ -155,7 +155,7 @@ def _cmd_check(args) -> int:
 
 
 def _cmd_verify(args) -> int:
-    from .study import verify_study
+    from gearhbm.study.runner import verify_study
     if args.jobs < 1:
         raise ConfigError("--jobs", args.jobs, "an integer >= 1")
     report = verify_study(args.directory, rtol=args.rtol, progress=not args.quiet, jobs=args.jobs)
@@ -169,8 +169,8 @@ def _cmd_verify(args) -> int:
 
 
 def _cmd_list(args) -> int:
-    from . import parameter_sets
-    from .study import MANIFEST, find_studies
+    from gearhbm.model import parameter_sets
+    from gearhbm.study.runner import MANIFEST, find_studies
     print("presets:")
     for name in parameter_sets.available():
         mod = parameter_sets._SETS[name]
@@ -189,8 +189,8 @@ def _cmd_list(args) -> int:
                 status = "unreadable manifest"
         desc = ""
         try:
-            from .config import load_study
-            from .optimize_cli import is_optimization_study, load_optimization
+            from gearhbm.study.config import load_study
+            from gearhbm.study.optimization import is_optimization_study, load_optimization
             cfg = load_optimization(d).base if is_optimization_study(d) else load_study(d)
             desc = cfg.study.description
         except ConfigError as err:
@@ -200,7 +200,7 @@ def _cmd_list(args) -> int:
 
 
 def _cmd_optimize(args) -> int:
-    from .optimize_cli import cli_optimize
+    from gearhbm.study.optimization import cli_optimize
     return cli_optimize(args.directory, force=args.force, quiet=args.quiet)
 
 

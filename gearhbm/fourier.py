@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import ConfigError
+from gearhbm.errors import ConfigError
 
 
 def n_coefficients(R: int) -> int:

@@ -13,12 +13,12 @@ import pytest
 from scipy.optimize import brentq
 
 from gearhbm import ConfigError, GearTrainModel, ModelParams
-from gearhbm import branch_switching as bs
-from gearhbm import subharmonic as sh
-from gearhbm.continuation import ContinuationOptions, continuation
-from gearhbm.floquet import Floquet, FloquetOptions
-from gearhbm.hbm import HarmonicBalance
-from gearhbm.integrate import IntegrationOptions, steady_state
+from gearhbm.numerics import branch_switching as bs
+from gearhbm.numerics import subharmonic as sh
+from gearhbm.numerics.continuation import ContinuationOptions, continuation
+from gearhbm.numerics.floquet import Floquet, FloquetOptions
+from gearhbm.numerics.hbm import HarmonicBalance
+from gearhbm.numerics.integrate import IntegrationOptions, steady_state
 
 E, C, F0, B = 0.2, 0.02, 0.5, 1.0
 
@@ -111,7 +111,7 @@ def test_period2_branch_from_upper_edge(upper_branch):
 
 def _half(br, which):
     """The rows of one half of a joined branch (each starts at the switching point)."""
-    from gearhbm.results import Branch
+    from gearhbm.results.records import Branch
     k = br.meta["start_index"]
     sel = slice(k, None) if which == "plus" else slice(k, None, -1)
     return Branch(parameter=br.parameter, param=br.param[sel], x=br.x[sel], n_mesh=br.n_mesh,
@@ -172,7 +172,7 @@ def test_errors(mathieu):
     with pytest.raises(ConfigError, match="branch_switching.bounds"):
         bs._range(2.0, (2.1, 2.3))
     with pytest.raises(ConfigError, match="branch_switching.point"):
-        from gearhbm.results import SpecialPoint
+        from gearhbm.results.records import SpecialPoint
         bs.switch_at_period_doubling(mathieu, SpecialPoint("fold", 0, 2.0, X1, np.zeros(1)),
                                      harmonics=4, time_points=64, bounds=(1.9, 2.1))
 
@@ -183,8 +183,8 @@ def test_subharmonic_branches_and_overlay(mathieu, period1):
     assert [b.period_multiple for b in brs] == [2, 2]
     assert sorted(b.meta["switch"]["param"] for b in brs) == pytest.approx(
         sorted(bs.locate_doubling(mathieu, X1, L, harmonics=8, time_points=128).param for L in edges()), abs=1e-8)
-    from gearhbm.subharmonic_plots import figure_subharmonic
-    from gearhbm.plotting import figure_bytes
+    from gearhbm.plotting.subharmonic import figure_subharmonic
+    from gearhbm.plotting.branches import figure_bytes
     fig = figure_subharmonic(period1, brs, ys=("p1_rms",), xlim=(1.7, 2.3))
     assert figure_bytes(fig, "png", 50)[:4] == b"\x89PNG"
     with pytest.raises(ConfigError, match="subharmonic.depth"):

@@ -8,14 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gearhbm.bifurcation import detect_period, poincare_sweep, state_from_coefficients, upper_state
-from gearhbm.cases import SerialExecutor, grid_patches
+from gearhbm.study.bifurcation import detect_period, poincare_sweep, state_from_coefficients, upper_state
+from gearhbm.study.cases import SerialExecutor, grid_patches
 from gearhbm.cli import main
-from gearhbm.config import loads_study
+from gearhbm.study.config import loads_study
 from gearhbm.errors import ConfigError
-from gearhbm.results import contact_regime
-from gearhbm.stiffness import contact_ratio_harmonics
-from gearhbm.study import run_study
+from gearhbm.results.records import contact_regime
+from gearhbm.model.stiffness import contact_ratio_harmonics
+from gearhbm.study.runner import run_study
 from study_snippets import GEAR_PAIR_MODEL, coarse_numerics
 
 # One mesh, coarse: every case runs in well under a second.
@@ -199,8 +199,8 @@ def test_contact_regime_of_built_samples():
 
 def test_contact_regime_of_hb_solutions_built_to_have_each_regime():
     from gearhbm import load_parameter_set
-    from gearhbm.hbm import HarmonicBalance
-    from gearhbm.model import GearTrainModel
+    from gearhbm.numerics.hbm import HarmonicBalance
+    from gearhbm.model.equations import GearTrainModel
     hb = HarmonicBalance(GearTrainModel(load_parameter_set("al-shyyab-kahraman-2005")), harmonics=3,
                          time_points=128)
     P = hb.model.P(1.0)
@@ -247,7 +247,7 @@ def test_poincare_sweep_finds_period_1_then_a_known_nonperiodic_case():
     """Single pair, paper-like: period 1 in the linear regime; the paper model at Lambda = 1.9
     (between the period-doubling points of Fig. 2) is not period-1."""
     from gearhbm import load_parameter_set
-    from gearhbm.model import GearTrainModel
+    from gearhbm.model.equations import GearTrainModel
     model = GearTrainModel(load_parameter_set("al-shyyab-kahraman-2005"))
     res = poincare_sweep(model, [0.3, 1.9], transient_periods=300, points=32, max_period=16)
     assert res["period"][0] == 1
@@ -298,12 +298,12 @@ def test_upper_state_takes_the_largest_solution():
 @pytest.mark.parametrize("ratio,R", [("2", 6), ("3/2", 9)])
 def test_mesh_ratio_branch_matches_ni_where_teeth_separate(ratio, R):
     from gearhbm import load_parameter_set
-    from gearhbm.continuation import ContinuationOptions, continuation
-    from gearhbm.floquet import FloquetOptions
-    from gearhbm.hbm import HarmonicBalance
-    from gearhbm.integrate import IntegrationOptions, steady_state
-    from gearhbm.model import GearTrainModel
-    from gearhbm.params import as_fraction
+    from gearhbm.numerics.continuation import ContinuationOptions, continuation
+    from gearhbm.numerics.floquet import FloquetOptions
+    from gearhbm.numerics.hbm import HarmonicBalance
+    from gearhbm.numerics.integrate import IntegrationOptions, steady_state
+    from gearhbm.model.equations import GearTrainModel
+    from gearhbm.model.params import as_fraction
     paper = load_parameter_set("al-shyyab-kahraman-2005")
     model = GearTrainModel(paper.replace(mesh_ratio=as_fraction("n", ratio)))
     hb = HarmonicBalance(model, harmonics=R, time_points=512)
@@ -323,7 +323,7 @@ def test_mesh_ratio_branch_matches_ni_where_teeth_separate(ratio, R):
 
 
 def test_new_keys_are_documented():
-    from gearhbm import config as c
+    from gearhbm.study import config as c
     doc = (Path(__file__).resolve().parents[1] / "docs" / "study_file.md").read_text()
     keys = c.BifurcationSection.KEYS + c.STIFFNESS_TABLE_KEYS + ("set", "kind", "name", "label", "--jobs")
     assert not [k for k in keys if f"`{k}`" not in doc and k != "--jobs"]
@@ -331,7 +331,7 @@ def test_new_keys_are_documented():
 
 
 def test_verify_reruns_every_case_and_names_the_file_that_changed(tmp_path):
-    from gearhbm.study import verify_study
+    from gearhbm.study.runner import verify_study
     from gearhbm.io import read_csv
     d = write(tmp_path, CASES)
     run_study(d, progress=False, executor=SerialExecutor())

@@ -3,7 +3,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from gearhbm.clearance import dead_zone, dead_zone_np, dead_zone_slope_np
+from gearhbm.model.clearance import dead_zone, dead_zone_np, dead_zone_slope_np
 
 
 def reference(p, b):

@@ -71,8 +71,7 @@ def test_run_rerun_verify_through_the_cli(tmp_path, capsys):
 
 
 def test_failed_stage_exits_1(tmp_path, capsys, monkeypatch):
-    import gearhbm.study as study_mod
-
+    import gearhbm.study.runner as study_mod
     def boom(*a, **k):
         raise RuntimeError("no")
     monkeypatch.setattr(study_mod, "_run_hbm", boom)

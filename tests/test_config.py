@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gearhbm.config import StudyConfig, build_model, load_study, loads_study
+from gearhbm.study.config import StudyConfig, build_model, load_study, loads_study
 from gearhbm.errors import ConfigError
-from gearhbm.parameter_sets import load_parameter_set
+from gearhbm.model.parameter_sets import load_parameter_set
 from study_snippets import GEAR_PAIR_MODEL
 
 REPO = Path(__file__).resolve().parents[1]
@@ -260,7 +260,7 @@ def test_continuation_in_another_parameter():
 
 def test_every_key_is_documented():
     import dataclasses
-    from gearhbm import config as c
+    from gearhbm.study import config as c
     doc = (REPO / "docs" / "study_file.md").read_text()
     keys = {"study": c.StudySection.KEYS, "model": c.DIMENSIONLESS_KEYS + c.ModelSection.PRESET_KEYS,
             "gears": c.GEAR_KEYS, "hbm": tuple(f.name for f in dataclasses.fields(c.HbmSection)),

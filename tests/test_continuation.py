@@ -4,9 +4,9 @@ import pytest
 
 import gearhbm
 from gearhbm import ConfigError, ContinuationError, ModelParams
-from gearhbm.continuation import ContinuationOptions, continuation
-from gearhbm.hbm import HarmonicBalance
-from gearhbm.model import GearTrainModel
+from gearhbm.numerics.continuation import ContinuationOptions, continuation
+from gearhbm.numerics.hbm import HarmonicBalance
+from gearhbm.model.equations import GearTrainModel
 
 NAME = "al-shyyab-kahraman-2005"
 
@@ -212,7 +212,7 @@ def test_fused_step_is_the_bordered_newton_step(parameter):
     """One CasADi call gives r, J_y, the Newton step and the tangent of [J_y; t] (checked against
     the separate Jacobian and NumPy's solver), for Lambda (closed-form d r / d Lambda) and for
     another parameter (forward AD)."""
-    from gearhbm.continuation import _Problem
+    from gearhbm.numerics.continuation import _Problem
     model = GearTrainModel(gearhbm.load_parameter_set(NAME))
     hb = HarmonicBalance(model, harmonics=3, time_points=64)
     sol = hb.solve(1.3)
@@ -267,8 +267,8 @@ def test_jump_down_fold_staircase_narrows_with_Q():
 def test_ctrl_c_keeps_the_points_with_their_stability():
     """Stability is computed after tracing: an interrupted branch still gets the multipliers of
     every point it has, and its stability changes bracketed (not refined)."""
-    from gearhbm.continuation import ContinuationInterrupted
-    from gearhbm.floquet import FloquetOptions
+    from gearhbm.numerics.continuation import ContinuationInterrupted
+    from gearhbm.numerics.floquet import FloquetOptions
     hb = HarmonicBalance(GearTrainModel(gearhbm.load_parameter_set(NAME)), harmonics=3, time_points=128)
     full = continuation(hb, "Lambda", 1.0, 2.2, stability=FloquetOptions())
     calls = {"n": 0}

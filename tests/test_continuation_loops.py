@@ -3,11 +3,11 @@ parametrically excited gear pair (its two T-shifted halves meet at both doubling
 import numpy as np
 
 import gearhbm
-from gearhbm import branch_switching as bs
-from gearhbm.continuation import ContinuationOptions, _passes_start, continuation
-from gearhbm.floquet import FloquetOptions
-from gearhbm.hbm import HarmonicBalance
-from gearhbm.params import ModelParams
+from gearhbm.numerics import branch_switching as bs
+from gearhbm.numerics.continuation import ContinuationOptions, _passes_start, continuation
+from gearhbm.numerics.floquet import FloquetOptions
+from gearhbm.numerics.hbm import HarmonicBalance
+from gearhbm.model.params import ModelParams
 
 
 def test_period2_loop_closes_once():

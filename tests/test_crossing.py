@@ -7,11 +7,11 @@ from scipy.integrate import quad
 
 import gearhbm
 from gearhbm import ConfigError, GearTrainModel
-from gearhbm.config import loads_study
-from gearhbm.continuation import ContinuationOptions, continuation
-from gearhbm.crossing import dead_zone_gaps
-from gearhbm.hbm import HarmonicBalance
-from gearhbm.results import CONTACT_LABELS
+from gearhbm.study.config import loads_study
+from gearhbm.numerics.continuation import ContinuationOptions, continuation
+from gearhbm.numerics.crossing import dead_zone_gaps
+from gearhbm.numerics.hbm import HarmonicBalance
+from gearhbm.results.records import CONTACT_LABELS
 
 NAME = "al-shyyab-kahraman-2005"
 

@@ -13,9 +13,9 @@ import gearhbm
 from gearhbm import ConfigError, GearTrainModel, ModelParams
 from gearhbm.errors import ConvergenceError
 from gearhbm.fourier import coefficients_from_samples, evaluate
-from gearhbm.floquet import (Floquet, FloquetOptions, FloquetResult, classify_crossing,
+from gearhbm.numerics.floquet import (Floquet, FloquetOptions, FloquetResult, classify_crossing,
                              crossing_between)
-from gearhbm.params import as_fraction
+from gearhbm.model.params import as_fraction
 
 R3 = 3
 NC3 = 2 * R3 + 1

@@ -4,7 +4,6 @@ import pytest
 
 from gearhbm import ConfigError
 from gearhbm import fourier
-
 SIZES = [(1, 3), (1, 8), (3, 7), (3, 16), (5, 11), (5, 64), (9, 19), (9, 256)]
 
 

@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gearhbm import cases
-from gearhbm.cases import SerialExecutor, grid_patches
-from gearhbm.config import loads_study
+from gearhbm.study import cases
+from gearhbm.study.cases import SerialExecutor, grid_patches
+from gearhbm.study.config import loads_study
 from gearhbm.errors import ConfigError
 from gearhbm.io import read_csv
-from gearhbm.study import run_study
-from gearhbm.summary import branch_summary, stable_count, unstable_bands
+from gearhbm.study.runner import run_study
+from gearhbm.results.summary import branch_summary, stable_count, unstable_bands
 from study_snippets import GEAR_PAIR_MODEL, coarse_numerics
 
 # One mesh, coarse: each case runs in a fraction of a second.

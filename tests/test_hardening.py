@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import gearhbm
-from gearhbm.continuation import continuation
-from gearhbm.hbm import HarmonicBalance
-from gearhbm.integrate import sweep
-from gearhbm.params import ModelParams
+from gearhbm.numerics.continuation import continuation
+from gearhbm.numerics.hbm import HarmonicBalance
+from gearhbm.numerics.integrate import sweep
+from gearhbm.model.params import ModelParams
 
 
 @pytest.fixture(scope="module")

@@ -5,11 +5,11 @@ import pytest
 
 import gearhbm
 from gearhbm import ConfigError, ConvergenceError, ModelParams
-from gearhbm.continuation import ContinuationOptions, continuation
-from gearhbm.hbm import HarmonicBalance
-from gearhbm.integrate import IntegrationOptions, steady_state
-from gearhbm.model import GearTrainModel
-from gearhbm.params import as_fraction
+from gearhbm.numerics.continuation import ContinuationOptions, continuation
+from gearhbm.numerics.hbm import HarmonicBalance
+from gearhbm.numerics.integrate import IntegrationOptions, steady_state
+from gearhbm.model.equations import GearTrainModel
+from gearhbm.model.params import as_fraction
 
 NAME = "al-shyyab-kahraman-2005"
 NI = IntegrationOptions(transient_periods=150)

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import gearhbm
-from gearhbm.hbm import HarmonicBalance
+from gearhbm.numerics.hbm import HarmonicBalance
 
 
 @pytest.mark.parametrize("ratio, m, eps", [(1, 1, 0.0), (2, 1, 0.0), ("3/2", 1, 1e-2), (1, 2, 0.0)])

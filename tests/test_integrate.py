@@ -4,10 +4,10 @@ import pytest
 
 import gearhbm
 from gearhbm import ConfigError, ConvergenceError, ModelParams
-from gearhbm import integrate as ni
-from gearhbm.clearance import dead_zone_np
-from gearhbm.integrate import IntegrationOptions, simulate, steady_state, sweep
-from gearhbm.model import GearTrainModel
+from gearhbm.numerics import integrate as ni
+from gearhbm.model.clearance import dead_zone_np
+from gearhbm.numerics.integrate import IntegrationOptions, simulate, steady_state, sweep
+from gearhbm.model.equations import GearTrainModel
 
 
 @pytest.fixture(scope="module")

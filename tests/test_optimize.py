@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gearhbm.continuation import ContinuationOptions
-from gearhbm.design import DesignSpace, DesignVariable, rectangular_wave, stiffness_harmonics
+from gearhbm.numerics.continuation import ContinuationOptions
+from gearhbm.design.space import DesignSpace, DesignVariable, rectangular_wave, stiffness_harmonics
 from gearhbm.errors import ConfigError
-from gearhbm.floquet import FloquetOptions
-from gearhbm.hbm import HarmonicBalance
-from gearhbm.model import GearTrainModel
-from gearhbm.optimize import DesignProblem, NlpOptions, Objective, WarmStart, verify_design
-from gearhbm.params import ModelParams
+from gearhbm.numerics.floquet import FloquetOptions
+from gearhbm.numerics.hbm import HarmonicBalance
+from gearhbm.model.equations import GearTrainModel
+from gearhbm.design.optimize import DesignProblem, NlpOptions, Objective, WarmStart, verify_design
+from gearhbm.model.params import ModelParams
 
 F = 0.05                     # force harmonic amplitude of the linear 1-DOF case
 FAST_FLOQUET = FloquetOptions(steps=64, jit=False)
@@ -201,7 +201,7 @@ smoothing = 0.0
 
 def test_optimization_study_runs_records_and_resumes(tmp_path):
     from gearhbm.io import read_csv
-    from gearhbm.optimize_cli import run_optimization
+    from gearhbm.study.optimization import run_optimization
     (tmp_path / "study.toml").write_text(TINY_OPT)
     m = run_optimization(tmp_path, progress=False)
     tried = read_csv(tmp_path / "results/designs_tried.csv")
@@ -221,7 +221,7 @@ def test_optimization_study_runs_records_and_resumes(tmp_path):
     ('grid_points = 5', 'grid_points = 1'),
 ])
 def test_optimization_study_errors_name_the_field(tmp_path, edit, field):
-    from gearhbm.optimize_cli import run_optimization
+    from gearhbm.study.optimization import run_optimization
     (tmp_path / "study.toml").write_text(TINY_OPT.replace(edit, field))
     with pytest.raises(ConfigError) as err:
         run_optimization(tmp_path, progress=False)
@@ -231,7 +231,7 @@ def test_optimization_study_errors_name_the_field(tmp_path, edit, field):
 
 def test_repository_optimization_studies_validate():
     from pathlib import Path
-    from gearhbm.optimize_cli import is_optimization_study, load_optimization
+    from gearhbm.study.optimization import is_optimization_study, load_optimization
     root = Path(__file__).resolve().parents[1] / "studies"
     dirs = [p.parent for p in sorted(root.glob("*/study.toml")) if is_optimization_study(p.parent)]
     assert {d.name for d in dirs} >= {"opt_mesh_phase", "opt_contact_ratio"}

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import gearhbm
-from gearhbm.continuation import ContinuationOptions, continuation
-from gearhbm.floquet import FloquetOptions
-from gearhbm.hbm import HarmonicBalance
-from gearhbm.integrate import IntegrationOptions, steady_state
+from gearhbm.numerics.continuation import ContinuationOptions, continuation
+from gearhbm.numerics.floquet import FloquetOptions
+from gearhbm.numerics.hbm import HarmonicBalance
+from gearhbm.numerics.integrate import IntegrationOptions, steady_state
 
 
 @pytest.fixture(scope="module")
@@ -84,7 +84,7 @@ def test_hbm_r9_matches_ni_to_0p1_percent(paper_model, Lam, start):
     c = ss["coefficients"]
     x0.reshape(hb.n_mesh, hb.nc)[:, : min(hb.nc, c.shape[1])] = c[:, : hb.nc]
     sol = hb.solve(Lam, x0=x0)
-    fr = gearhbm.floquet.Floquet(paper_model, hb.R).analyse(sol.x, sol.P)
+    fr = gearhbm.numerics.floquet.Floquet(paper_model, hb.R).analyse(sol.x, sol.P)
     assert fr.stable
     np.testing.assert_allclose(sol.rms(3), ss["rms"], rtol=1e-3)
     np.testing.assert_allclose(sol.mean(), ss["mean"], rtol=1e-3)

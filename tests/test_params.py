@@ -7,9 +7,9 @@ import pytest
 
 import gearhbm
 from gearhbm import ConfigError, GearData, ModelParams
-from gearhbm.model import GearTrainModel
-from gearhbm.parameter_sets import gear_data, load_parameter_set
-from gearhbm.params import as_fraction
+from gearhbm.model.equations import GearTrainModel
+from gearhbm.model.parameter_sets import gear_data, load_parameter_set
+from gearhbm.model.params import as_fraction
 
 NAME = "al-shyyab-kahraman-2005"
 

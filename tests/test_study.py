@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gearhbm import study as study_mod
+from gearhbm.study import runner as study_mod
 from gearhbm.errors import ConfigError
 from gearhbm.io import read_csv, sha256_file
 from gearhbm.progress import Progress
-from gearhbm.study import compare_tables, run_study, verify_study
+from gearhbm.study.runner import compare_tables, run_study, verify_study
 from study_snippets import GEAR_PAIR_MODEL, coarse_numerics
 
 # One mesh, R = 2, coarse everything: the whole pipeline in well under a second.
@@ -257,8 +257,7 @@ def test_failing_stage_keeps_earlier_files_and_is_recorded(tmp_path, monkeypatch
 
 def test_ctrl_c_keeps_finished_stages(tmp_path, monkeypatch):
     d = write_study(tmp_path / "s")
-    import gearhbm.integrate as integrate
-
+    import gearhbm.numerics.integrate as integrate
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
     monkeypatch.setattr(integrate, "sweep", interrupted)
@@ -296,7 +295,7 @@ def test_ctrl_c_inside_a_write_leaves_no_temporary_file(tmp_path, monkeypatch):
 def test_interrupted_sweep_keeps_its_points_but_is_not_final(tmp_path, monkeypatch):
     """integrate.sweep returns the finished points on Ctrl-C: they are saved, the stage reruns."""
     d = write_study(tmp_path / "s")
-    import gearhbm.integrate as integrate
+    import gearhbm.numerics.integrate as integrate
     real = integrate.sweep
 
     def partial(model, lam, **kw):
@@ -319,7 +318,7 @@ def test_interrupted_sweep_keeps_its_points_but_is_not_final(tmp_path, monkeypat
 def test_sweep_that_stopped_at_a_failing_point_is_recorded_and_retried(tmp_path, monkeypatch):
     """CasADi turns a Ctrl-C inside CVODES into an integrator failure: such a sweep is not final."""
     d = write_study(tmp_path / "s")
-    import gearhbm.integrate as integrate
+    import gearhbm.numerics.integrate as integrate
     real = integrate.sweep
 
     def failing(model, lam, **kw):
@@ -342,7 +341,7 @@ def test_ctrl_c_swallowed_by_the_solver_still_stops_the_study(tmp_path, monkeypa
     """A real SIGINT, caught and turned into a failure inside the solver (as CasADi does)."""
     import signal
     d = write_study(tmp_path / "s")
-    import gearhbm.integrate as integrate
+    import gearhbm.numerics.integrate as integrate
     real = integrate.sweep
 
     def swallowing(model, lam, **kw):
@@ -408,7 +407,7 @@ def test_compare_tables():
 # --- plotting ---------------------------------------------------------------------------------------
 def test_branch_lines_break_where_stability_changes():
     from matplotlib.figure import Figure
-    from gearhbm.plotting import STABLE_STYLE, plot_branch
+    from gearhbm.plotting.branches import STABLE_STYLE, plot_branch
     cols = {"branch": np.zeros(9), "Lambda": np.arange(9.0), "p1_rms": np.arange(9.0) ** 2,
             "stable": np.array([1, 1, 1, 0, 0, 0, 1, 1, 1])}
     ax = Figure().add_subplot()
@@ -427,7 +426,7 @@ def test_branch_lines_break_where_stability_changes():
 
 def test_sweep_markers_and_special_points():
     from matplotlib.figure import Figure
-    from gearhbm.plotting import plot_special_points, plot_sweep, study_figures
+    from gearhbm.plotting.branches import plot_special_points, plot_sweep, study_figures
     ax = Figure().add_subplot()
     up = {"Lambda": np.array([1.0, 2.0, 3.0]), "p1_rms": np.array([1.0, 2.0, 3.0]), "period": np.array([1, 2, 1])}
     plot_sweep(up, "p1_rms", ax=ax, direction="up")
@@ -445,7 +444,7 @@ def test_sweep_markers_and_special_points():
 
 
 def test_axis_labels_follow_the_paper():
-    from gearhbm.plotting import axis_label
+    from gearhbm.plotting.branches import axis_label
     assert axis_label("Lambda") == r"$\Lambda$"
     assert axis_label("p2_rms") == r"$p_2^{(\mathrm{rms})}$"
     assert axis_label("p1_mean") == r"$u_1^{(1)}$"

@@ -4,10 +4,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gearhbm.config import loads_study
+from gearhbm.study.config import loads_study
 from gearhbm.errors import ConfigError
 from gearhbm.io import read_csv
-from gearhbm.study import run_study
+from gearhbm.study.runner import run_study
 from study_snippets import GEAR_PAIR_MODEL
 
 # A single gear pair with parametric stiffness and a load large enough to keep the teeth in

@@ -4,12 +4,12 @@ import pytest
 
 import gearhbm
 from gearhbm import ConfigError, GearTrainModel
-from gearhbm import branch_switching as bs
+from gearhbm.numerics import branch_switching as bs
 from gearhbm import fourier
-from gearhbm import subharmonic as sh
-from gearhbm.floquet import Floquet, FloquetOptions
-from gearhbm.hbm import HarmonicBalance
-from gearhbm.integrate import steady_state
+from gearhbm.numerics import subharmonic as sh
+from gearhbm.numerics.floquet import Floquet, FloquetOptions
+from gearhbm.numerics.hbm import HarmonicBalance
+from gearhbm.numerics.integrate import steady_state
 
 
 @pytest.fixture(scope="module")

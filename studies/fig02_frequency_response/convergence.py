@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 
 import gearhbm
-from gearhbm.continuation import ContinuationOptions, continuation
-from gearhbm.floquet import FloquetOptions
-from gearhbm.hbm import HarmonicBalance
+from gearhbm.numerics.continuation import ContinuationOptions, continuation
+from gearhbm.numerics.floquet import FloquetOptions
+from gearhbm.numerics.hbm import HarmonicBalance
 from gearhbm.io import write_rows_csv
 
 CASES = [  # (label, convention, R, Q, eps[, aft]); aft "sampled" unless given

@@ -7,8 +7,8 @@ Run: python studies/fig02_frequency_response/fold_staircase.py   (about 30 s)
 import numpy as np
 
 import gearhbm
-from gearhbm.continuation import ContinuationOptions, continuation
-from gearhbm.hbm import HarmonicBalance
+from gearhbm.numerics.continuation import ContinuationOptions, continuation
+from gearhbm.numerics.hbm import HarmonicBalance
 
 FINE = ContinuationOptions(ds=5e-4, ds_max=5e-4)
 

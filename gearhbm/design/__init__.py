@@ -1,0 +1,1 @@
+"""Design optimization: design variables and the NLP on the harmonic-balance equations."""

@@ -1,0 +1,1 @@
+"""The gear-train model: parameters, gear data, stiffness, clearance, equations of motion."""

@@ -1,0 +1,32 @@
+"""Named, cited parameter sets: ``load_parameter_set(name, convention=...)``."""
+from __future__ import annotations
+
+import difflib
+
+from gearhbm.errors import ConfigError
+from . import al_shyyab_kahraman_2005
+
+_SETS = {"al-shyyab-kahraman-2005": al_shyyab_kahraman_2005}
+
+
+def available() -> list[str]:
+    return sorted(_SETS)
+
+
+def _key(name: str) -> str:
+    key = str(name).lower().replace("_", "-").replace(" ", "-")
+    aliases = {"alshyyabkahraman2005": "al-shyyab-kahraman-2005"}
+    return aliases.get(key.replace("-", ""), key)
+
+
+def gear_data(name: str, **overrides):
+    key = _key(name)
+    if key not in _SETS:
+        best = difflib.get_close_matches(key, _SETS, n=2)
+        raise ConfigError("model.preset", name, f"one of {available()}" + (f" (did you mean {best[0]!r}?)" if best else ""))
+    return _SETS[key].get_gear_data(**overrides)
+
+
+def load_parameter_set(name: str, convention: str = "paper", omega_c: float | None = None, **overrides):
+    """Dimensionless ModelParams of a named gear train."""
+    return gear_data(name, **overrides).to_model(convention=convention, omega_c=omega_c)

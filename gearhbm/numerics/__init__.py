@@ -1,0 +1,1 @@
+"""Numerical methods: harmonic balance, continuation, Floquet, integration, period-m."""

@@ -1,0 +1,382 @@
+"""Multi-term harmonic balance with alternating frequency/time, built symbolically in CasADi.
+
+Unknowns: for each mesh l, the 2R+1 coefficients [a0, a1, b1, ..., aR, bR] of p_l on the common
+fundamental w0 = Lambda / (q m), where n = p/q is the reduced mesh ratio and m the period multiple
+(m = 1: period-one motions). Both meshes use the same basis: for n != 1 the coupling terms put
+harmonics of both mesh frequencies into each p_l, which the paper's Eq. 9b would drop.
+
+Residual of mesh equation i, in the frequency domain (D the exact derivative operator, AFT for
+the nonlinear term, E the Q-point synthesis matrix, A its analysis matrix):
+
+    w0^2 D^2 x_i + w0 sum_j C_ij D x_j + sum_j W_ij A[kappa_j(t_q) g_j(E x_j)] - A f_i(t_q) = 0
+
+Rows of harmonic k are divided by 1 + (k w0)^2 so that the Newton tolerance means the same at
+every harmonic (the solution is unchanged). Every physical number enters through the flat
+parameter vector P (see model.py), so one compiled Function serves a whole study.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from gearhbm import fourier
+from gearhbm.errors import ConfigError, ConvergenceError
+from gearhbm.model.clearance import dead_zone
+from gearhbm.numerics.crossing import dead_zone_gaps
+from gearhbm.model.equations import GearTrainModel
+from gearhbm.results.records import contact_regime, paper_rms
+
+_CACHE: dict = {}
+AFT_RULES = ("sampled", "resolved")
+
+
+def check_aft(aft, smoothing: float) -> None:
+    """ConfigError unless `aft` is an AFT rule usable with this smoothing."""
+    if aft not in AFT_RULES:
+        raise ConfigError("hbm.aft", aft, f"one of {', '.join(repr(a) for a in AFT_RULES)}")
+    if aft == "resolved" and smoothing > 0:
+        raise ConfigError("hbm.aft", aft, "'sampled' when smoothing > 0 (the crossing correction "
+                                          "is for the kinks of the exact dead zone)")
+
+
+@dataclass
+class PeriodicSolution:
+    """One harmonic-balance solution."""
+
+    x: np.ndarray
+    P: np.ndarray
+    n_mesh: int
+    harmonics: int
+    residual_norm: float
+    nit: int
+    success: bool
+    message: str = ""
+    stats: dict = field(default_factory=dict)
+
+    @property
+    def Lambda(self) -> float:
+        return float(self.P[0])
+
+    def coefficients(self) -> np.ndarray:
+        return self.x.reshape(self.n_mesh, 2 * self.harmonics + 1)
+
+    def amplitudes(self) -> np.ndarray:
+        return fourier.amplitudes(self.coefficients())
+
+    def mean(self) -> np.ndarray:
+        return self.coefficients()[:, 0]
+
+    def rms(self, n_harmonics: int = 3) -> np.ndarray:
+        return paper_rms(self.amplitudes(), n_harmonics)
+
+
+class _Evaluator:
+    """Calls a CasADi Function on preallocated arrays (a FunctionBuffer).
+
+    Converting NumPy arguments to DM costs tens of microseconds per call, as much as evaluating
+    the whole residual; continuation makes thousands of calls. Not thread-safe (one per solver).
+    """
+
+    def __init__(self, f, n_in, n_out):
+        self._buf, self._eval = f.buffer()
+        self._args = [np.zeros(n) for n in n_in]
+        self._res = [np.zeros(n) for n in n_out]
+        for i, a in enumerate(self._args):
+            self._buf.set_arg(i, memoryview(a))
+        for i, r in enumerate(self._res):
+            self._buf.set_res(i, memoryview(r))
+
+    def __call__(self, *args):
+        for a, v in zip(self._args, args):
+            a[:] = np.ravel(v)
+        self._eval()
+        return [r.copy() for r in self._res]
+
+
+class HarmonicBalance:
+    """Harmonic-balance residual of a gear-train model.
+
+    Parameters
+    ----------
+    model : GearTrainModel
+    harmonics : R, number of harmonics of the fundamental w0 = Lambda / (q m).
+    time_points : Q, AFT samples per period; must be >= 2R+1. The sampled dead zone has harmonics
+        of every order, so Q should be generous: on the Fig. 2 case Q = 512 for R = 3 with
+        aft="sampled" (Q = 256 still gives a zig-zag of folds), Q = 128 with aft="resolved".
+    period_multiple : m, 1 for period-one motions, 2 for period-two, ...
+    aft : "sampled" (the trapezoid rule on the Q samples) or "resolved" (the same plus the
+        crossing correction of ``gearhbm.crossing``: the samples' clearance is corrected on the
+        intervals where the orbit crosses +-b, which makes the residual smooth; exact dead zone
+        only).
+    """
+
+    def __init__(self, model: GearTrainModel, harmonics: int = 3, time_points: int = 512,
+                 period_multiple: int = 1, aft: str = "sampled"):
+        fourier.check_sizes(harmonics, time_points)
+        if not isinstance(period_multiple, (int, np.integer)) or period_multiple < 1:
+            raise ConfigError("hbm.period_multiple", period_multiple, "an integer >= 1")
+        check_aft(aft, model.smoothing)
+        self.aft = aft
+        self.model = model
+        self.R, self.Q, self.m = int(harmonics), int(time_points), int(period_multiple)
+        sh = model.shape
+        self.q = sh.ratio_den
+        needed = sh.n_force_harmonics * self.q * self.m
+        if needed > self.R:
+            raise ConfigError("hbm.harmonics", harmonics,
+                              f">= {needed} to carry the force harmonics (order {sh.n_force_harmonics} of Lambda)")
+        self.n_mesh = sh.n_mesh
+        self.nc = 2 * self.R + 1
+        self.n = self.n_mesh * self.nc
+        key = (sh, self.R, self.Q, self.m, self.aft)
+        if key not in _CACHE:
+            _CACHE[key] = self._build()
+        self._f_res, self._f_jac, self._f_jac_p, self._f_jac_lam, self._sym = _CACHE[key]
+        self._E = fourier.synthesis_matrix(self.R, self.Q)
+        m = model.layout.size
+        self._res_call = _Evaluator(self._f_res, [self.n, m], [self.n])
+        self._jac_call = _Evaluator(self._f_jac, [self.n, m, m], [self.n, self.n * self.n, self.n])
+        self._jac_lam_call = _Evaluator(self._f_jac_lam, [self.n, m], [self.n, self.n * self.n, self.n])
+        self._e_lambda = np.zeros(m)
+        self._e_lambda[0] = 1.0
+        # Evaluations made through this instance (continuation's fused corrector steps count as
+        # Jacobians too): what the optimizer reports as its cost.
+        self.n_residual = self.n_jacobian = 0
+
+    # --- construction ---------------------------------------------------------------------------
+    def fundamental(self, Lambda):
+        return Lambda / (self.q * self.m)
+
+    def _build(self):
+        """Residual and Jacobian as CasADi Functions of (x, P).
+
+        Written with whole-matrix MX operations (one synthesis, one analysis product for both
+        meshes) because a scalar SX graph of the same products has ~1e5 instructions at Q = 256 and
+        evaluates several times slower.
+        """
+        layout, L, R, Q, nc = self.model.layout, self.n_mesh, self.R, self.Q, self.nc
+        sh = self.model.shape
+        idx = layout.index
+        x = ca.MX.sym("x", self.n)
+        P = ca.MX.sym("P", layout.size)
+        w0 = P[idx["Lambda"]] / (self.q * self.m)
+        eps = P[idx["eps"]] if sh.smooth else None
+        W = ca.reshape(P[idx["W11"]:idx["W11"] + L * L], L, L).T
+        C = ca.reshape(P[idx["C11"]:idx["C11"] + L * L], L, L).T
+        b = P[idx["b1"]:idx["b1"] + L]
+        E = fourier.synthesis_matrix(R, Q)
+        A = ca.DM(fourier.analysis_matrix(R, Q))
+        D = fourier.derivative_matrix(R)
+        tau = fourier.sample_angles(Q)
+        kap = ca.horzcat(*[self._mesh_stiffness(P, l, tau) for l in range(L)])        # Q x L
+        F = ca.horzcat(*[self._force_coefficients(P, l) for l in range(L)])          # nc x L
+        X = ca.reshape(x, nc, L)                                                     # column l: mesh l
+        p = ca.mtimes(ca.DM(E), X)                                                   # Q x L samples
+        B = ca.repmat(b.T, Q, 1)
+        g = dead_zone(p, B, eps)
+        # AD of the pointwise clearance gives g'(p) (a subgradient at eps = 0).
+        ps, Bs = ca.MX.sym("p", Q, L), ca.MX.sym("B", Q, L)
+        es = ca.MX.sym("e") if sh.smooth else None
+        gs = dead_zone(ps, Bs, es)
+        slope_f = ca.Function("slope", [ps, Bs] + ([es] if sh.smooth else []),
+                              [ca.reshape(ca.diag(ca.jacobian(ca.vec(gs), ca.vec(ps))), Q, L)])
+        slope = slope_f(p, B, *([eps] if sh.smooth else []))
+        if self.aft == "resolved":
+            # Chord gaps of each interval [q, q+1] (cyclic): alpha corrects sample q, beta q+1.
+            nxt = list(range(1, Q)) + [0]
+            prv = [Q - 1] + list(range(Q - 1))
+            al, be, da0, da1, db0, db1 = dead_zone_gaps(p, p[nxt, :], B)
+            g = g + al + be[prv, :]
+        G = ca.mtimes(A, kap * g)                                                    # nc x L
+        k = fourier.harmonic_orders(R)
+        scale = 1 / (1 + (ca.DM(k) * w0) ** 2)
+        DX = ca.mtimes(ca.DM(D), X)
+        D2X = ca.mtimes(ca.DM(D @ D), X)
+        U = w0**2 * D2X + w0 * ca.mtimes(DX, C.T) + ca.mtimes(G, W.T) - F       # unscaled
+        res = ca.vec(U * ca.repmat(scale, 1, L))
+        # d res / d Lambda in closed form: in tau = w0 t the excitation does not depend on Lambda,
+        # only the derivative terms and the row scaling do (cheaper than forward AD of the AFT).
+        dscale = -2 * (ca.DM(k) ** 2) * w0 * scale**2
+        dres_dw0 = (2 * w0 * D2X + ca.mtimes(DX, C.T)) * ca.repmat(scale, 1, L) + U * ca.repmat(dscale, 1, L)
+        dres_dlam = ca.vec(dres_dw0) / (self.q * self.m)
+        # Exact Jacobian by the chain rule through the constant maps E and A:
+        # d(A[kappa g(E x_j)])/dx_j = A diag(kappa_j g'_j) E.
+        # A diag(w) E is assembled from the 4R+1 discrete Fourier coefficients of w (exact, see
+        # fourier.product_operator): ~4x cheaper than the Q-point triple product.
+        A2 = ca.DM(fourier.analysis_matrix(2 * R, Q))
+        T = ca.DM(fourier.product_operator(R))
+
+        def products(w):         # [A diag(w[:, c]) E for each column c of w] (Q x C weights)
+            wc = ca.mtimes(A2, w)                                                    # 4R+1 x C
+            return [ca.reshape(ca.mtimes(T, wc[:, c]), nc, nc).T for c in range(w.shape[1])]
+        if self.aft == "resolved":
+            # g_hat_q depends on p_q-1, p_q and p_q+1; a neighbour's sample is E shifted by one
+            # step, E S(+-h) with the exact shift matrix S, so each term is a product operator.
+            h = 2 * np.pi / Q
+            Sp, Sm = ca.DM(fourier.shift_matrix(R, h)), ca.DM(fourier.shift_matrix(R, -h))
+            ops = products(ca.horzcat(kap * (slope + da0 + db1[prv, :]), kap * da1, kap * db0[prv, :]))
+            M = ca.horzcat(*[ops[j] + ca.mtimes(ops[L + j], Sp) + ca.mtimes(ops[2 * L + j], Sm)
+                             for j in range(L)])
+        else:
+            M = ca.horzcat(*products(kap * slope))
+        Jx = (ca.kron(ca.DM.eye(L), w0**2 * ca.DM(D @ D)) + ca.kron(C, w0 * ca.DM(D))
+              + ca.kron(W, ca.DM.ones(nc, nc)) * ca.repmat(M, L, 1))
+        Jx = Jx * ca.repmat(ca.repmat(scale, L, 1), 1, self.n)
+        dP = ca.MX.sym("dP", layout.size)
+        f_res = ca.Function("hb_residual", [x, P], [res], ["x", "P"], ["r"])
+        f_jac = ca.Function("hb_jacobian", [x, P, dP], [res, Jx, ca.jtimes(res, P, dP)],
+                            ["x", "P", "dP"], ["r", "J", "JP_dP"])
+        f_jac_p = ca.Function("hb_jacobian_P", [x, P], [ca.jacobian(res, P)], ["x", "P"], ["JP"])
+        f_jac_lam = ca.Function("hb_jacobian_Lambda", [x, P], [res, Jx, dres_dlam],
+                                ["x", "P"], ["r", "J", "dr_dLambda"])
+        return f_res, f_jac, f_jac_p, f_jac_lam, (x, P, res)
+
+    def _mesh_stiffness(self, P, mesh, tau):
+        """kappa_mesh at the sample angles tau of the fundamental, as a Q x 1 expression.
+
+        Mesh 1 turns q*m fundamental cycles per period, mesh 2 p*m, shifted by Gamma; the phase is
+        folded into the coefficients so that only constant cos/sin matrices multiply symbols.
+        """
+        layout, sh = self.model.layout, self.model.shape
+        K = sh.n_stiffness_harmonics
+        if K == 0:
+            return ca.DM.ones(len(tau), 1)
+        cyc = (self.q if mesh == 0 else sh.ratio_num) * self.m
+        h = np.arange(1, K + 1)
+        Cm = ca.DM(np.cos(np.outer(tau, h * cyc)))
+        Sm = ca.DM(np.sin(np.outer(tau, h * cyc)))
+        a = ca.vertcat(*[P[layout.index[f"k{mesh + 1}_c{j}"]] for j in h])
+        bb = ca.vertcat(*[P[layout.index[f"k{mesh + 1}_s{j}"]] for j in h])
+        if mesh == 0:
+            alpha, beta = a, bb
+        else:
+            hphi = ca.DM(h) * P[layout.index["phase"]]
+            alpha = a * ca.cos(hphi) + bb * ca.sin(hphi)
+            beta = bb * ca.cos(hphi) - a * ca.sin(hphi)
+        return 1 + ca.mtimes(Cm, alpha) + ca.mtimes(Sm, beta)
+
+    def _force_coefficients(self, P, mesh):
+        """Fourier coefficients (nc x 1) of f_mesh: harmonic j of Lambda sits at order j q m."""
+        layout, J = self.model.layout, self.model.shape.n_force_harmonics
+        entries = [P[layout.index[f"f{mesh + 1}"]]]
+        cols = [0]
+        for j in range(1, J + 1):
+            kk = j * self.q * self.m
+            entries += [P[layout.index[f"f{mesh + 1}_c{j}"]], P[layout.index[f"f{mesh + 1}_s{j}"]]]
+            cols += [2 * kk - 1, 2 * kk]
+        S = np.zeros((self.nc, len(cols)))
+        S[cols, np.arange(len(cols))] = 1.0
+        return ca.mtimes(ca.DM(S), ca.vertcat(*entries))
+
+    # --- evaluation -----------------------------------------------------------------------------
+    def residual(self, x, P) -> np.ndarray:
+        self.n_residual += 1
+        return self._res_call(x, P)[0]
+
+    def jacobian(self, x, P, dP=None):
+        """Residual, d r/d x (exact) and, if dP is given, the directional derivative (d r/d P) dP."""
+        self.n_jacobian += 1
+        if dP is not None and dP[0] == 1.0 and np.array_equal(dP, self._e_lambda):
+            r, J, jp = self._jac_lam_call(x, P)       # continuation in Lambda: closed form
+        else:
+            r, J, jp = self._jac_call(x, P, self._zero_dP if dP is None else dP)
+        J = J.reshape(self.n, self.n, order="F")   # CasADi is column-major
+        return (r, J) if dP is None else (r, J, jp)
+
+    @property
+    def _zero_dP(self):
+        return np.zeros(self.model.layout.size)
+
+    def jacobian_P(self, x, P) -> np.ndarray:
+        return np.asarray(self._f_jac_p(x, P))
+
+    @property
+    def symbolic(self):
+        """(x, P, residual) SX expressions, for building extended systems (continuation, NLP)."""
+        return self._sym
+
+    def samples(self, x) -> np.ndarray:
+        """p_l at the Q AFT sample times, shape (L, Q)."""
+        return (self._E @ np.asarray(x).reshape(self.n_mesh, self.nc).T).T
+
+    def contact(self, x, P) -> np.ndarray:
+        """Contact regime per mesh (see results.contact_regime)."""
+        return self.contact_many([x], [P])[0]
+
+    def contact_many(self, X, Ps) -> np.ndarray:
+        """Contact regimes (N, L) of N solutions at once."""
+        X = np.asarray(X, dtype=float).reshape(-1, self.n_mesh, self.nc)
+        ib = [self.model.layout.index[f"b{i + 1}"] for i in range(self.n_mesh)]
+        B = np.asarray(Ps, dtype=float)[:, ib]
+        p = X @ self._E.T                                  # (N, L, Q)
+        if np.ptp(B, axis=0).max(initial=0.0) == 0:         # one backlash for all: one call
+            return contact_regime(p, B[0])
+        return np.array([contact_regime(pi, bi) for pi, bi in zip(p, B)])
+
+    def initial_guess(self, P) -> np.ndarray:
+        """Static equilibrium in contact (the linear limit at low frequency)."""
+        params = self.model.layout.unpack(np.asarray(P), self.model.params)
+        x = np.zeros(self.n)
+        x[:: self.nc] = params.static_deflection()
+        return x
+
+    def time_residual(self, x, P, n_samples: int = 2048) -> float:
+        """Max |p'' + C p' + W kappa g - f| of the ODE on the HB orbit (a check independent of Q)."""
+        tau = 2 * np.pi * np.arange(n_samples) / n_samples
+        c = np.asarray(x).reshape(self.n_mesh, self.nc)
+        D = fourier.derivative_matrix(self.R)
+        Lam = float(P[0])
+        w0 = self.fundamental(Lam)
+        p = fourier.evaluate(c, tau)
+        v = w0 * fourier.evaluate(c @ D.T, tau)
+        a = w0**2 * fourier.evaluate(c @ D.T @ D.T, tau)
+        rhs = self.model.rhs()
+        err = 0.0
+        t = tau / w0
+        for j in range(n_samples):
+            y = np.concatenate([p[:, j], v[:, j]])
+            dy = np.asarray(rhs(t[j], y, P)).ravel()
+            err = max(err, float(np.max(np.abs(a[:, j] - dy[self.n_mesh:]))))
+        return err
+
+    # --- one solve ------------------------------------------------------------------------------
+    def solve(self, Lambda: float | None = None, x0=None, P=None, *, tol: float = 1e-10,
+              max_iter: int = 50, raise_on_failure: bool = True) -> PeriodicSolution:
+        """Newton solve of the HB equations at fixed parameters (damped, exact AD Jacobian)."""
+        if P is None:
+            if Lambda is None:
+                raise ConfigError("Lambda", Lambda, "a mesh frequency > 0 (or a parameter vector P)")
+            P = self.model.P(Lambda)
+        P = np.asarray(P, dtype=float)
+        if not P[0] > 0:
+            raise ConfigError("Lambda", float(P[0]), "> 0")
+        x = self.initial_guess(P) if x0 is None else np.array(x0, dtype=float)
+        r, J = self.jacobian(x, P)
+        nr = float(np.linalg.norm(r, np.inf))
+        it = 0
+        while nr > tol and it < max_iter:
+            try:
+                dx = np.linalg.solve(J, -r)
+            except np.linalg.LinAlgError:
+                dx = np.linalg.lstsq(J, -r, rcond=None)[0]
+            lam = 1.0
+            while True:  # backtracking keeps Newton from jumping between branches
+                xt = x + lam * dx
+                rt = self.residual(xt, P)
+                nt = float(np.linalg.norm(rt, np.inf))
+                if np.isfinite(nt) and (nt < (1 - 1e-4 * lam) * nr or lam < 1e-3):
+                    break
+                lam *= 0.5
+            x = xt
+            r, J = self.jacobian(x, P)
+            nr = float(np.linalg.norm(r, np.inf))
+            it += 1
+        ok = bool(np.isfinite(nr) and nr <= tol and np.all(np.isfinite(x)))
+        msg = "converged" if ok else f"Newton stopped after {it} iterations with residual {nr:.3e} > tol {tol:.1e}"
+        sol = PeriodicSolution(x=x, P=P, n_mesh=self.n_mesh, harmonics=self.R, residual_norm=nr,
+                               nit=it, success=ok, message=msg)
+        if not ok and raise_on_failure:
+            raise ConvergenceError(f"harmonic balance at Lambda = {P[0]:.6g}: {msg}")
+        return sol

@@ -1,0 +1,1 @@
+"""Figures drawn from results (imports results and the bottom layer only)."""

@@ -1,0 +1,1 @@
+"""Result records and tables: solutions, branches, sweeps, summaries."""

@@ -1,0 +1,238 @@
+"""Result records: plain dataclasses of arrays that save to open formats.
+
+Response measures follow the paper (section 4.1): A_r is the amplitude of harmonic r of the
+fundamental, and the paper's rms is p_rms = sqrt(sum_{r=1}^{N} A_r^2) with no factor 1/2
+(N = 3 harmonics by default). The true RMS of the fluctuation, sqrt(sum A_r^2 / 2) over every
+harmonic, is reported beside it as ``p*_rms_true``.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gearhbm import fourier
+CONTACT_LABELS = ("no_impact", "single_sided", "double_sided")
+
+
+def paper_rms(amps: np.ndarray, n_harmonics: int = 3) -> np.ndarray:
+    """sqrt(sum_{r=1}^{N} A_r^2) along the last axis."""
+    a = np.asarray(amps, dtype=float)[..., :n_harmonics]
+    return np.sqrt(np.sum(a**2, axis=-1))
+
+
+def true_rms(amps: np.ndarray) -> np.ndarray:
+    a = np.asarray(amps, dtype=float)
+    return np.sqrt(0.5 * np.sum(a**2, axis=-1))
+
+
+def contact_regime(p_samples: np.ndarray, backlash: np.ndarray) -> np.ndarray:
+    """Per mesh: 0 no tooth separation, 1 single-sided impact (loss of contact only),
+    2 double-sided impact (back-side contact), from time samples p of shape (..., L, Q).
+
+    The loaded flank is the side of the mean displacement.
+    """
+    p = np.asarray(p_samples, dtype=float)
+    if p.ndim == 1:
+        p = p[None, :]
+    b = np.asarray(backlash, dtype=float)[:, None]
+    side = np.where(np.mean(p, axis=-1, keepdims=True) >= 0, 1.0, -1.0)
+    q = p * side
+    sep = np.any(q < b, axis=-1)
+    back = np.any(q < -b, axis=-1)
+    return np.where(back, 2, np.where(sep, 1, 0))
+
+
+@dataclass
+class SpecialPoint:
+    kind: str                 # fold | period_doubling | neimark_sacker | branch_point
+    index: int                # branch row just before the point
+    param: float
+    x: np.ndarray
+    rms: np.ndarray
+    multiplier: complex | None = None
+    located: bool = True      # False when only bracketed, not refined
+
+    def as_row(self, pname: str, n_mesh: int) -> dict:
+        row = {"kind": self.kind, pname: self.param}
+        for i in range(n_mesh):
+            row[f"p{i + 1}_rms"] = float(self.rms[i])
+        row["multiplier_re"] = np.nan if self.multiplier is None else float(np.real(self.multiplier))
+        row["multiplier_im"] = np.nan if self.multiplier is None else float(np.imag(self.multiplier))
+        row["index"] = self.index
+        row["located"] = int(self.located)
+        return row
+
+
+@dataclass
+class Branch:
+    """A continuation branch of periodic solutions, one row per point."""
+
+    parameter: str
+    param: np.ndarray
+    x: np.ndarray                        # (N, L*(2R+1)) HB coefficients
+    n_mesh: int
+    harmonics: int
+    period_multiple: int = 1             # m: fundamental = Lambda / (q m)
+    ratio_den: int = 1
+    stable: np.ndarray | None = None
+    multipliers: np.ndarray | None = None  # (N, 2L) complex
+    liouville_error: np.ndarray | None = None
+    contact: np.ndarray | None = None    # (N, L) int codes
+    n_newton: np.ndarray | None = None
+    ds: np.ndarray | None = None
+    special_points: list = field(default_factory=list)
+    status: str = "completed"
+    message: str = ""
+    meta: dict = field(default_factory=dict)
+
+    def __len__(self):
+        return len(self.param)
+
+    def coefficients(self) -> np.ndarray:
+        """(N, L, 2R+1)."""
+        return np.asarray(self.x).reshape(len(self), self.n_mesh, 2 * self.harmonics + 1)
+
+    def amplitudes(self) -> np.ndarray:
+        return fourier.amplitudes(self.coefficients())
+
+    def mean(self) -> np.ndarray:
+        return self.coefficients()[..., 0]
+
+    def rms(self, n_harmonics: int = 3) -> np.ndarray:
+        """Paper rms over the first n_harmonics harmonics of Lambda / q, i.e. orders 1..n*m of
+        the period-m fundamental (subharmonics included: the same bins as the NI rms)."""
+        return paper_rms(self.amplitudes(), n_harmonics * self.period_multiple)
+
+    def mu_abs_max(self) -> np.ndarray:
+        if self.multipliers is None:
+            return np.full(len(self), np.nan)
+        return np.max(np.abs(self.multipliers), axis=1)
+
+    def table(self, rms_harmonics: int = 3, branch_id: int = 0) -> dict:
+        """Columns of results/branch.csv (README, "Output files")."""
+        N, L, R = len(self), self.n_mesh, self.harmonics
+        amps, mean = self.amplitudes(), self.mean()
+        cols = {"branch": np.full(N, branch_id), self.parameter: np.asarray(self.param)}
+        rms = self.rms(rms_harmonics)
+        for i in range(L):
+            cols[f"p{i + 1}_rms"] = rms[:, i]
+        for i in range(L):
+            cols[f"p{i + 1}_mean"] = mean[:, i]
+        for i in range(L):
+            for r in range(R):
+                cols[f"p{i + 1}_A{r + 1}"] = amps[:, i, r]
+        tr = true_rms(amps)
+        for i in range(L):
+            cols[f"p{i + 1}_rms_true"] = tr[:, i]
+        cols["stable"] = (np.asarray(self.stable, dtype=int) if self.stable is not None
+                          else np.full(N, -1))
+        cols["mu_abs_max"] = self.mu_abs_max()
+        if self.contact is not None:
+            cols["contact"] = np.array([CONTACT_LABELS[int(c)] for c in np.max(self.contact, axis=1)])
+            for i in range(L):
+                cols[f"p{i + 1}_contact"] = np.array([CONTACT_LABELS[int(c)] for c in self.contact[:, i]])
+        if self.multipliers is not None:
+            for j in range(self.multipliers.shape[1]):
+                cols[f"mu{j + 1}_re"] = self.multipliers[:, j].real
+                cols[f"mu{j + 1}_im"] = self.multipliers[:, j].imag
+        if self.liouville_error is not None:
+            cols["liouville_error"] = np.asarray(self.liouville_error)
+        return cols
+
+    # --- persistence ---------------------------------------------------------------------------
+    def save(self, path) -> None:
+        arrays = {"param": self.param, "x": self.x, "stable": self.stable, "multipliers": self.multipliers,
+                  "liouville_error": self.liouville_error, "contact": self.contact,
+                  "n_newton": self.n_newton, "ds": self.ds}
+        meta = {"parameter": self.parameter, "n_mesh": self.n_mesh, "harmonics": self.harmonics,
+                "period_multiple": self.period_multiple, "ratio_den": self.ratio_den,
+                "status": self.status, "message": self.message,
+                # wall time differs from run to run: kept in memory, not in the file, so that a
+                # rerun writes the same bytes
+                "meta": {k: v for k, v in self.meta.items() if k != "wall_time"},
+                "special_points": [{"kind": s.kind, "index": s.index, "param": s.param,
+                                    "x": np.asarray(s.x).tolist(), "rms": np.asarray(s.rms).tolist(),
+                                    "multiplier": None if s.multiplier is None else
+                                    [float(np.real(s.multiplier)), float(np.imag(s.multiplier))],
+                                    "located": s.located} for s in self.special_points]}
+        _save_pair(path, arrays, meta)
+
+    @classmethod
+    def load(cls, path) -> "Branch":
+        arrays, meta = _load_pair(path)
+        sps = [SpecialPoint(kind=s["kind"], index=s["index"], param=s["param"], x=np.array(s["x"]),
+                            rms=np.array(s["rms"]),
+                            multiplier=None if s["multiplier"] is None else complex(*s["multiplier"]),
+                            located=s["located"]) for s in meta.pop("special_points")]
+        return cls(special_points=sps, **meta, **arrays)
+
+
+def _save_pair(path, arrays: dict, meta: dict) -> None:
+    """``path.npz`` (the arrays that are set; deterministic bytes) and ``path.json`` (metadata)."""
+    from gearhbm.io import atomic_write_bytes, atomic_write_text, npz_bytes
+    path = Path(path)
+    atomic_write_bytes(path.with_suffix(".npz"), npz_bytes({k: v for k, v in arrays.items() if v is not None}))
+    atomic_write_text(path.with_suffix(".json"), json.dumps(meta, indent=1, default=_jsonable))
+
+
+def _load_pair(path):
+    path = Path(path)
+    meta = json.loads(path.with_suffix(".json").read_text())
+    with np.load(path.with_suffix(".npz")) as z:
+        arrays = {k: z[k] for k in z.files}
+    return arrays, meta
+
+
+def _jsonable(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    return str(o)
+
+
+@dataclass
+class SweepResult:
+    """Numerical-integration frequency sweep: one row per parameter value."""
+
+    direction: str
+    Lambda: np.ndarray
+    rms: np.ndarray            # (N, L) paper rms over the same harmonics as the HBM
+    mean: np.ndarray           # (N, L)
+    period: np.ndarray         # (N,) 1, 2, ... ; 0 = not periodic
+    amplitudes: np.ndarray     # (N, L, R) amplitudes of harmonics of the period-1 fundamental
+    contact: np.ndarray | None = None
+    poincare: list | None = None   # per point: (n_sections, 2L) Poincare samples after the transient
+    final_state: np.ndarray | None = None
+    coefficients: np.ndarray | None = None   # (N, L, 2R+1) of period-1 points (NaN otherwise)
+    meta: dict = field(default_factory=dict)
+
+    _ARRAYS = ("Lambda", "rms", "mean", "period", "amplitudes", "contact", "final_state", "coefficients")
+
+    def save(self, path) -> None:
+        """Arrays to ``path.npz`` (deterministic bytes), direction and status to ``path.json``."""
+        meta = {"direction": self.direction, "meta": {k: v for k, v in self.meta.items() if k != "options"}}
+        _save_pair(path, {k: getattr(self, k) for k in self._ARRAYS}, meta)
+
+    @classmethod
+    def load(cls, path) -> "SweepResult":
+        arrays, meta = _load_pair(path)
+        return cls(direction=meta["direction"], meta=meta.get("meta", {}), **arrays)
+
+    def table(self) -> dict:
+        N, L = self.rms.shape
+        cols = {"Lambda": np.asarray(self.Lambda)}
+        for i in range(L):
+            cols[f"p{i + 1}_rms"] = self.rms[:, i]
+        for i in range(L):
+            cols[f"p{i + 1}_mean"] = self.mean[:, i]
+        cols["period"] = np.asarray(self.period, dtype=int)
+        if self.contact is not None:
+            cols["contact"] = np.array([CONTACT_LABELS[int(c)] for c in np.max(self.contact, axis=1)])
+        for i in range(L):
+            for r in range(self.amplitudes.shape[2]):
+                cols[f"p{i + 1}_A{r + 1}"] = self.amplitudes[:, i, r]
+        return cols

@@ -1,0 +1,1 @@
+"""Study folders: schema, build, stages, runner, manifest, executors."""

@@ -1,0 +1,417 @@
+"""Optimization study folders: ``study.toml`` with [design], [objective], [nlp] (and [grid]).
+
+    gearhbm optimize DIR [--force] [--quiet]
+
+The [model], [hbm], [continuation], [stability] and [ni] sections mean what they mean in a
+study (docs/study_file.md; config.py validates them); [continuation] is the range of the
+warm-start and verification branches and must contain the band. The optimization sections:
+
+    [design]
+    variables = [{ name = "phase", lower = 0.0, upper = 6.2832, initial = 0.0 }]  # any P name/alias,
+                                                 # or contact_ratio1 / contact_ratio2
+    starts = [[0.0], [3.1416]]                   # multistart designs (default: the initials)
+    [objective]
+    band = [0.5, 1.7]; measure = "peak"; response = "max"; weights = [1, 1]; limits = {}
+    [nlp]                                        # NlpOptions fields
+    [grid]                                       # optional reference: a grid over one variable
+    variable = "phase"; points = 72
+
+Outputs: results/designs_tried.csv (one row per start, written as it goes; a rerun skips starts
+recorded with the same config hash), results/response_before_after.csv, results/grid.csv,
+figures/before_after.png, figures/grid_objective.png, manifest.json.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from gearhbm.study.config import StudyConfig, _check_keys, _number, _integer, _string, _table, build_model
+from gearhbm.design.space import CONTACT_RATIO, DesignSpace, DesignVariable, design_from_baseline
+from gearhbm.errors import ConfigError, ConvergenceError
+from gearhbm.io import read_csv, sha256_file, sha256_text, write_json, write_rows_csv, atomic_write_bytes
+from gearhbm.design.optimize import (DesignProblem, MEASURES, NlpOptions, Objective, RESPONSES, response_rows,
+                       verify_design)
+from gearhbm.progress import log
+
+OPT_SECTIONS = ("design", "objective", "nlp", "grid")
+TRIED = "results/designs_tried.csv"
+
+
+class OptimizationStudy:
+    """A validated optimization study file."""
+
+    def __init__(self, path: Path, data: dict):
+        self.path = path
+        data = dict(data)
+        own = {k: _table(k, data.pop(k)) for k in OPT_SECTIONS if k in data}
+        self.base = StudyConfig.from_dict(data, path=path)
+        params = self.base.params()
+        for k in ("design", "objective"):
+            if k not in own:
+                raise ConfigError(k, None, f"a [{k}] section (optimization study)")
+        self.objective = _objective(own["objective"])
+        self.nlp = _nlp(own.get("nlp", {}))
+        model = build_model(self.base)
+        self.variables, self.starts = _design(own["design"], model)
+        self.grid = _grid(own.get("grid"), self.variables)
+        c = self.base.continuation
+        lo, hi = self.objective.band
+        if not (c.start <= lo and c.stop >= hi):
+            raise ConfigError("continuation.start", [c.start, c.stop], f"a range containing objective.band [{lo}, {hi}]")
+        self.raw = own
+        self.config_hash = sha256_text(json.dumps({"base": self.base.to_dict(), "own": own}, sort_keys=True, default=str))
+        del params
+
+    def problem(self, smoothing: float | None = None) -> DesignProblem:
+        from gearhbm.numerics.continuation import ContinuationOptions
+        from gearhbm.numerics.hbm import HarmonicBalance
+        h = self.base.hbm
+        model = build_model(self.base, smoothing=smoothing)
+        # The crossing correction is for the exact dead zone; a smoothed NLP model samples.
+        hb = HarmonicBalance(model, harmonics=h.harmonics, time_points=h.time_points,
+                             aft="sampled" if model.shape.smooth else h.aft)
+        space = DesignSpace(model.layout, model.P(1.0), self.variables)
+        c = self.base.continuation
+        opts = c.make_options() if smoothing is None else ContinuationOptions(
+            **{**c.options, "locate": False, "ds_max": max(c.options["ds_max"], 0.1)})
+        return DesignProblem(hb, space, self.objective, self.nlp, continuation_range=(c.start, c.stop),
+                             continuation_options=opts, stability=self.base.stability.make_options())
+
+
+def _objective(d: dict) -> Objective:
+    _check_keys("objective", d, ("band", "measure", "response", "weights", "rms_harmonics", "limits"))
+    band = d.get("band")
+    if not (isinstance(band, list) and len(band) == 2):
+        raise ConfigError("objective.band", band, "[Lambda_min, Lambda_max]")
+    band = (_number("objective.band", band[0], gt=0), _number("objective.band", band[1], gt=0))
+    measure = _string("objective.measure", d.get("measure", "peak"), MEASURES)
+    response = _string("objective.response", d.get("response", "max"), RESPONSES)
+    if measure == "average" and response == "max":
+        raise ConfigError("objective.response", response, "p1_rms, p2_rms or weighted with measure = 'average'")
+    w = d.get("weights", [1.0, 1.0])
+    if not isinstance(w, list):
+        raise ConfigError("objective.weights", w, "a list of weights >= 0, one per mesh")
+    limits = _table("objective.limits", d.get("limits", {}))
+    return Objective(band=band, measure=measure, response=response,
+                     weights=tuple(_number("objective.weights", x, ge=0) for x in w),
+                     rms_harmonics=_integer("objective.rms_harmonics", d.get("rms_harmonics", 3), ge=1),
+                     limits={k: v for k, v in limits.items()})
+
+
+def _nlp(d: dict) -> NlpOptions:
+    import dataclasses
+    names = [f.name for f in dataclasses.fields(NlpOptions)]
+    _check_keys("nlp", d, names)
+    try:
+        return NlpOptions(**d)
+    except TypeError as err:
+        raise ConfigError("nlp", d, f"NlpOptions fields ({err})") from None
+
+
+def _design(d: dict, model):
+    _check_keys("design", d, ("variables", "starts"))
+    vs = d.get("variables")
+    if not (isinstance(vs, list) and vs):
+        raise ConfigError("design.variables", vs, "a non-empty list of {name, lower, upper[, initial]}")
+    P0 = model.P(1.0)
+    out = []
+    for i, v in enumerate(vs):
+        f = f"design.variables[{i}]"
+        _table(f, v)
+        _check_keys(f, v, ("name", "lower", "upper", "initial"))
+        name = _string(f"{f}.name", v.get("name"))
+        lo = _number(f"{f}.lower", v.get("lower"))
+        hi = _number(f"{f}.upper", v.get("upper"), gt=lo)
+        if name in CONTACT_RATIO and not (1 < lo and hi < 2):
+            raise ConfigError(f"{f}.lower", [lo, hi], "contact-ratio bounds inside (1, 2)")
+        if name not in CONTACT_RATIO:
+            try:
+                model.layout.path(name, P0)
+            except ConfigError as err:
+                raise ConfigError(f"{f}.name", name, err.valid) from None
+        init = v.get("initial", design_from_baseline(model.layout, P0, name))
+        init = _number(f"{f}.initial", init)
+        if not lo <= init <= hi:
+            raise ConfigError(f"{f}.initial", init, f"a value in [{lo:g}, {hi:g}]")
+        out.append(DesignVariable(name, lo, hi, init))
+    starts = d.get("starts", [[v.initial for v in out]])
+    if not (isinstance(starts, list) and starts):
+        raise ConfigError("design.starts", starts, "a list of designs (lists of numbers)")
+    for j, s in enumerate(starts):
+        if not (isinstance(s, list) and len(s) == len(out)):
+            raise ConfigError(f"design.starts[{j}]", s, f"a list of {len(out)} numbers")
+        for k, (x, v) in enumerate(zip(s, out)):
+            x = _number(f"design.starts[{j}][{k}]", x)
+            if not v.lower <= x <= v.upper:
+                raise ConfigError(f"design.starts[{j}][{k}]", x, f"a value in [{v.lower:g}, {v.upper:g}]")
+    return out, [np.array(s, dtype=float) for s in starts]
+
+
+def _grid(d, variables):
+    if d is None:
+        return None
+    _check_keys("grid", d, ("variable", "points"))
+    names = [v.name for v in variables]
+    name = _string("grid.variable", d.get("variable", names[0]), names)
+    return name, _integer("grid.points", d.get("points", 72), ge=2, le=2000)
+
+
+def load_optimization(directory) -> OptimizationStudy:
+    path = Path(directory)
+    path = path / "study.toml" if path.is_dir() else path
+    if not path.is_file():
+        raise ConfigError("study file", str(path), "an existing study.toml (or a folder holding one)")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(str(path), "unparsable", f"valid TOML ({err})") from None
+    return OptimizationStudy(path.resolve(), data)
+
+
+def is_optimization_study(directory) -> bool:
+    path = Path(directory)
+    path = path / "study.toml" if path.is_dir() else path
+    try:
+        return "design" in tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError):
+        return False
+
+
+# --- the runner -----------------------------------------------------------------------------------
+def _recorded(directory: Path, h: str, name: str) -> list[dict]:
+    p = directory / name
+    if not p.is_file():
+        return []
+    cols = read_csv(p)
+    n = len(next(iter(cols.values()))) if cols else 0
+    return [{k: cols[k][i] for k in cols} for i in range(n) if str(cols.get("config_hash", [""] * n)[i]) == h]
+
+
+def _design_cols(prefix, names, d):
+    return {f"{prefix}{n}": float(x) for n, x in zip(names, d)}
+
+
+def run_grid(study, exact, directory, h, show):
+    """Reference: exact continuation at every grid value of one variable (resumable)."""
+    name, points = study.grid
+    k = [v.name for v in study.variables].index(name)
+    v = study.variables[k]
+    # [0, 2 pi) for a periodic phase: the end point would repeat the start.
+    values = np.linspace(v.lower, v.upper, points, endpoint=not name.lower() in ("phase", "gamma", "mesh_phase"))
+    rows = _recorded(directory, h, "results/grid.csv")
+    done = {round(float(r[name]), 10) for r in rows}
+    for i, val in enumerate(values):
+        if round(float(val), 10) in done:
+            continue
+        d = study.starts[0].copy() * 0 + np.array([x.initial for x in study.variables])
+        d[k] = val
+        before = exact.counter.total
+        t0 = time.perf_counter()
+        ver = verify_design(exact, d)
+        rows.append({"config_hash": h, name: float(val), "objective": ver.objective,
+                     "hb_evaluations": exact.counter.total - before, "wall_time_s": time.perf_counter() - t0,
+                     "unstable_fraction": ver.unstable_fraction})
+        write_rows_csv(directory / "results/grid.csv", rows)
+        log(f"grid {i + 1}/{points}: {name} = {val:.4f}: peak {ver.objective:.5f}", show)
+    return rows
+
+
+def _verify_and_correct(study, prob, exact, rows, names, h, directory, branches, show):
+    """Verify the best NLP optimum; while the verified peak and the NLP's disagree, correct the model.
+
+    A round: exact continuation with Floquet at the candidate (the honest HBM objective); if it
+    differs from the NLP value by more than nlp.verify_tol (relative), the peaks and their
+    stability biases are re-taken from that verified branch and the NLP is solved again from
+    there (trust region), and the new candidate is verified. At most nlp.verify_rounds
+    verifications. Every row is recorded (stage verify / correct) with its HB evaluations.
+    """
+    cand = sorted([r for r in rows if int(r["nlp_success"])] or rows, key=lambda r: float(r["nlp_objective"]))
+    best = np.inf
+    for r in cand:
+        # Candidates in the order of their NLP value, until none can beat the best verified one
+        # (an NLP value is optimistic only where the model misses a peak, which verification shows).
+        if float(r["nlp_objective"]) >= best:
+            break
+        rows = _verify_chain(study, prob, exact, rows, names, h, directory, branches, show, r)
+        ver = [float(x["verified_hbm_stable"]) for x in rows if str(x["stage"]).startswith("verify")]
+        best = min([v for v in ver if np.isfinite(v)] + [np.inf])
+    return rows
+
+
+def _verify_chain(study, prob, exact, rows, names, h, directory, branches, show, r):
+    o = study.nlp
+    d, nlp_val, src = np.array([float(r[n]) for n in names]), float(r["nlp_objective"]), int(r["start"])
+    for k in range(o.verify_rounds):
+        c0, e0, t0 = prob.counter.total, exact.counter.total, time.perf_counter()
+        ver = verify_design(exact, d)
+        branches[tuple(np.round(d, 12))] = ver.branch
+        rows.append({"config_hash": h, "stage": f"verify{k}", "start": src, **_design_cols("start_", names, d),
+                     **_design_cols("", names, d), "nlp_objective": nlp_val, "nlp_status": "", "nlp_success": 1,
+                     "nlp_iterations": 0, "n_peaks": 0, "verified_hbm_stable": ver.hbm_stable,
+                     "unstable_fraction": ver.unstable_fraction,
+                     "hb_evaluations": prob.counter.total - c0 + exact.counter.total - e0,
+                     "wall_time_s": round(time.perf_counter() - t0, 2)})
+        write_rows_csv(directory / TRIED, rows)
+        log(f"verify {k}: {np.round(d, 5).tolist()}: NLP {nlp_val:.5f}, verified (HBM) {ver.hbm_stable:.5f}", show)
+        if not np.isfinite(ver.hbm_stable) or abs(ver.hbm_stable - nlp_val) <= o.verify_tol * ver.hbm_stable \
+                or k == o.verify_rounds - 1:
+            break
+        c0, t0 = prob.counter.total, time.perf_counter()
+        ws = prob.warm_start(d, branch=ver.branch)       # peaks and biases of the verified branch
+        res = prob.optimize_from(ws, log=lambda m: log(m, show))
+        rows.append({"config_hash": h, "stage": f"correct{k}", "start": src, **_design_cols("start_", names, d),
+                     **_design_cols("", names, res.d), "nlp_objective": res.objective, "nlp_status": res.status,
+                     "nlp_success": int(res.success), "nlp_iterations": res.iterations, "n_peaks": len(ws.peaks),
+                     "verified_hbm_stable": np.nan, "unstable_fraction": np.nan,
+                     "hb_evaluations": prob.counter.total - c0, "wall_time_s": round(time.perf_counter() - t0, 2)})
+        write_rows_csv(directory / TRIED, rows)
+        if not res.success:
+            break
+        d, nlp_val = res.d, res.objective
+    return rows
+
+
+def run_optimization(directory, force: bool = False, progress: bool = True) -> dict:
+    """Run an optimization study folder; returns its manifest (also written to manifest.json)."""
+    from gearhbm.study.runner import environment, _now
+    study = load_optimization(directory)          # every ConfigError before any computation
+    directory = study.path.parent
+    h = study.config_hash
+    t_run = time.perf_counter()
+    names = [v.name for v in study.variables]
+    nlp_prob = study.problem(smoothing=study.nlp.smoothing)
+    exact = study.problem()
+    peaks_only = study.nlp.formulation == "peaks"
+    rows = [] if force else _recorded(directory, h, TRIED)
+    if peaks_only:      # the verify/correct rounds are redone on a resume; the starts are not
+        rows = [r for r in rows if str(r.get("stage", "start")) == "start"]
+    done = {int(r["start"]) for r in rows}
+    for j, d0 in enumerate(study.starts):
+        if j in done:
+            log(f"start {j}: recorded with this config, skipped", progress)
+            continue
+        log(f"start {j}: d0 = {d0.tolist()}", progress)
+        c0, e0, t0 = nlp_prob.counter.total, exact.counter.total, time.perf_counter()
+        ws = nlp_prob.warm_start(d0)
+        res = nlp_prob.optimize_from(ws, log=lambda m: log(m, progress))
+        # "peaks": only the most promising NLP optimum is verified (below); "grid": every one.
+        ver = None if peaks_only else verify_design(exact, res.d)
+        rows.append({"config_hash": h, "stage": "start", "start": j, **_design_cols("start_", names, d0),
+                     **_design_cols("", names, res.d), "nlp_objective": res.objective,
+                     "nlp_status": res.status, "nlp_success": int(res.success), "nlp_iterations": res.iterations,
+                     "n_peaks": len(ws.peaks),
+                     "verified_hbm_stable": np.nan if ver is None else ver.hbm_stable,
+                     "unstable_fraction": np.nan if ver is None else ver.unstable_fraction,
+                     "hb_evaluations": nlp_prob.counter.total - c0 + exact.counter.total - e0,
+                     "wall_time_s": round(time.perf_counter() - t0, 2)})
+        write_rows_csv(directory / TRIED, rows)     # written as it goes: audit and resume
+        log(f"start {j}: NLP {res.objective:.5f} ({res.status})"
+            + ("" if ver is None else f", verified (HBM) {ver.hbm_stable:.5f}"), progress)
+    branches = {}
+    if peaks_only:
+        rows = _verify_and_correct(study, nlp_prob, exact, rows, names, h, directory, branches, progress)
+    ok = [r for r in rows if not np.isnan(float(r["verified_hbm_stable"]))]
+    if not ok:
+        raise ConvergenceError("no NLP optimum could be verified (every continuation left the band)")
+    best = min(ok, key=lambda r: float(r["verified_hbm_stable"]))
+    d_best = np.array([float(best[n]) for n in names])
+    d_base = np.array([v.initial for v in study.variables])
+    log("verifying the baseline and the optimum (continuation + NI up/down)", progress)
+    e0 = exact.counter.total
+    key = tuple(np.round(d_best, 12))
+    v_best = verify_design(exact, d_best, ni=study.base.ni, branch=branches.get(key))
+    cost_final = exact.counter.total - e0
+    v_base = verify_design(exact, d_base, ni=study.base.ni)
+    resp = response_rows("baseline", v_base, study.objective) + response_rows("optimum", v_best, study.objective)
+    write_rows_csv(directory / "results/response_before_after.csv", resp)
+    opt_cost = int(sum(float(r["hb_evaluations"]) for r in rows)) + cost_final
+    summary = {"baseline": {**_design_cols("", names, d_base), **v_base.as_row()},
+               "optimum": {**_design_cols("", names, d_best), **v_best.as_row(), "start": int(best["start"]),
+                           "nlp_objective": float(best["nlp_objective"])},
+               "improvement": 1 - v_best.objective / v_base.objective,
+               "optimizer_hb_evaluations": opt_cost}
+    if study.grid is not None:
+        grid_rows = run_grid(study, exact, directory, h, progress)
+        g_best = min(grid_rows, key=lambda r: np.inf if np.isnan(float(r["objective"])) else float(r["objective"]))
+        grid_cost = int(sum(float(r["hb_evaluations"]) for r in grid_rows))
+        summary["grid"] = {"points": len(grid_rows), "best_objective": float(g_best["objective"]),
+                           study.grid[0]: float(g_best[study.grid[0]]), "hb_evaluations": grid_cost,
+                           "optimizer_vs_grid_objective": v_best.objective / float(g_best["objective"]) - 1,
+                           "optimizer_hbm_vs_grid_objective": v_best.hbm_stable / float(g_best["objective"]) - 1,
+                           "optimizer_vs_grid_cost": opt_cost / grid_cost}
+        log(f"optimizer: verified peak {v_best.objective:.5f} (HBM {v_best.hbm_stable:.5f}), "
+            f"{opt_cost} HB evaluations; grid best {float(g_best['objective']):.5f}, {grid_cost} HB evaluations; "
+            f"ratio {opt_cost / grid_cost:.3f}", progress)
+    write_json(directory / "results/summary.json", summary)
+    _figures(directory, study, resp, summary)
+    outs = [p for p in ("results/designs_tried.csv", "results/response_before_after.csv", "results/grid.csv",
+                        "results/summary.json", "figures/before_after.png", "figures/grid_objective.png")
+            if (directory / p).is_file()]
+    manifest = {"kind": "optimization", "study": study.base.study.to_dict(), "status": "completed",
+                "finished": _now(), "wall_time_s": round(time.perf_counter() - t_run, 2),
+                "environment": environment(), "config": {"study_toml_sha256": sha256_file(study.path),
+                                                         "config_hash": h},
+                "summary": summary, "outputs": {p: sha256_file(directory / p) for p in outs}}
+    write_json(directory / "manifest.json", manifest)
+    return manifest
+
+
+def _figures(directory, study, resp, summary):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from io import BytesIO
+    L = 2 if any("p2_rms" in r for r in resp) else 1
+    fig, axes = plt.subplots(L, 1, figsize=(6.5, 2.6 * L), sharex=True, squeeze=False)
+    lo, hi = study.objective.band
+    for i in range(L):
+        ax = axes[i, 0]
+        for label, color in (("baseline", "0.45"), ("optimum", "C3")):
+            h = [r for r in resp if r["design"] == label and r["source"] == "hbm"]
+            lam = np.array([r["Lambda"] for r in h])
+            y = np.array([r[f"p{i + 1}_rms"] for r in h])
+            st = np.array([r["stable"] for r in h]) == 1
+            ax.plot(lam, np.where(st, y, np.nan), color=color, lw=2, label=f"{label} (HBM stable)")
+            ax.plot(lam, np.where(~st, y, np.nan), color=color, lw=0.7, ls="--")
+            up = [r for r in resp if r["design"] == label and r["source"] == "ni_up"]
+            ax.plot([r["Lambda"] for r in up], [r[f"p{i + 1}_rms"] for r in up], "s", ms=2.5,
+                    mfc="none", color=color, label=f"{label} (NI up)")
+        ax.axvspan(lo, hi, color="C0", alpha=0.06)
+        ax.set_ylabel(f"$p_{i + 1}^{{(rms)}}$")
+    axes[0, 0].legend(fontsize=7, ncol=2)
+    axes[-1, 0].set_xlabel(r"$\Lambda$")
+    opt = summary["optimum"]
+    axes[0, 0].set_title(f"verified peak {summary['baseline']['verified_objective']:.4f} -> "
+                         f"{opt['verified_objective']:.4f}", fontsize=9)
+    buf = BytesIO()
+    fig.tight_layout()
+    fig.savefig(buf, format="png", dpi=120)
+    plt.close(fig)
+    atomic_write_bytes(directory / "figures/before_after.png", buf.getvalue())
+    if study.grid is not None and (directory / "results/grid.csv").is_file():
+        g = read_csv(directory / "results/grid.csv")
+        name = study.grid[0]
+        fig, ax = plt.subplots(figsize=(6, 3))
+        ax.plot(g[name], g["objective"], "o-", ms=3, label="grid (exact continuation)")
+        ax.plot([opt[name]], [opt["verified_objective"]], "r*", ms=12, label="optimizer (verified)")
+        ax.set_xlabel(name)
+        ax.set_ylabel("verified peak rms")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        buf = BytesIO()
+        fig.savefig(buf, format="png", dpi=120)
+        plt.close(fig)
+        atomic_write_bytes(directory / "figures/grid_objective.png", buf.getvalue())
+
+
+def cli_optimize(directory, force: bool = False, quiet: bool = False) -> int:
+    """What ``gearhbm optimize DIR`` runs; returns the exit code."""
+    m = run_optimization(directory, force=force, progress=not quiet)
+    if not quiet:
+        print(json.dumps(m["summary"], indent=1, default=str))
+    return 0
