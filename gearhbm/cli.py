@@ -107,7 +107,8 @@ def _cmd_info(args) -> int:
 
 # --- run / check / verify ---------------------------------------------------------------------------
 def _cmd_run(args) -> int:
-    from gearhbm.study.optimization import cli_optimize, is_optimization_study
+    from gearhbm.study.optimization import cli_optimize
+    from gearhbm.study.optimization_schema import is_optimization_study
     if is_optimization_study(args.directory):     # `gearhbm run` on an optimization study optimizes
         return cli_optimize(args.directory, force=args.force, quiet=args.quiet)
     from gearhbm.study.runner import MANIFEST, run_study, stage_summary
@@ -130,7 +131,7 @@ def _cmd_run(args) -> int:
 
 def _cmd_check(args) -> int:
     from gearhbm.study.runner import check_study
-    from gearhbm.study.optimization import is_optimization_study, load_optimization
+    from gearhbm.study.optimization_schema import is_optimization_study, load_optimization
     for d in args.directories:
         if is_optimization_study(d):
             st = load_optimization(d)
@@ -190,7 +191,7 @@ def _cmd_list(args) -> int:
         desc = ""
         try:
             from gearhbm.study.config import load_study
-            from gearhbm.study.optimization import is_optimization_study, load_optimization
+            from gearhbm.study.optimization_schema import is_optimization_study, load_optimization
             cfg = load_optimization(d).base if is_optimization_study(d) else load_study(d)
             desc = cfg.study.description
         except ConfigError as err:

@@ -9,12 +9,20 @@ class GearHBMError(Exception):
     """Base class of every gearhbm error."""
 
 
-class ConfigError(GearHBMError, ValueError):
-    """A parameter or study-file entry is missing, of the wrong type or out of range."""
+class ArgumentError(GearHBMError, ValueError):
+    """An argument of a library call is of the wrong type or out of range; names that argument."""
 
     def __init__(self, field: str, value, valid: str):
         self.field, self.value, self.valid = field, value, valid
         super().__init__(f"{field} = {value!r} is not valid: expected {valid}")
+
+    def prefixed(self, prefix: str) -> "ConfigError":
+        """The same error as a study-file error of section ``prefix`` (``ds`` -> ``continuation.ds``)."""
+        return ConfigError(f"{prefix}.{self.field}" if prefix else self.field, self.value, self.valid)
+
+
+class ConfigError(ArgumentError):
+    """A study-file entry is missing, of the wrong type or out of range (field = section.key)."""
 
 
 class ConvergenceError(GearHBMError, RuntimeError):

@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gearhbm.study.bifurcation import detect_period, poincare_sweep, state_from_coefficients, upper_state
-from gearhbm.study.cases import SerialExecutor, grid_patches
+from gearhbm.numerics.poincare import detect_period, poincare_sweep, state_from_coefficients, upper_state
+from gearhbm.study.cases import SerialExecutor
+from gearhbm.study.grid import grid_patches
 from gearhbm.cli import main
 from gearhbm.study.config import loads_study
 from gearhbm.errors import ConfigError

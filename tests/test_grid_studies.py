@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from gearhbm.study import cases
-from gearhbm.study.cases import SerialExecutor, grid_patches
+from gearhbm.study.cases import SerialExecutor
+from gearhbm.study.grid import grid_patches
 from gearhbm.study.config import loads_study
 from gearhbm.errors import ConfigError
 from gearhbm.io import read_csv

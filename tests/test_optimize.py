@@ -231,7 +231,7 @@ def test_optimization_study_errors_name_the_field(tmp_path, edit, field):
 
 def test_repository_optimization_studies_validate():
     from pathlib import Path
-    from gearhbm.study.optimization import is_optimization_study, load_optimization
+    from gearhbm.study.optimization_schema import is_optimization_study, load_optimization
     root = Path(__file__).resolve().parents[1] / "studies"
     dirs = [p.parent for p in sorted(root.glob("*/study.toml")) if is_optimization_study(p.parent)]
     assert {d.name for d in dirs} >= {"opt_mesh_phase", "opt_contact_ratio"}

@@ -181,3 +181,26 @@ def summary_columns(axes, parameter: str = "Lambda", n_mesh: int = 2) -> list[st
     return (["name", *axes, "status", "solver_status", "message"] + numeric_columns(parameter, n_mesh)[:-3]
             + ["folds", "period_doublings", "jump_up", "jump_down", "unstable_bands", "unstable_width",
                "contact_regimes", "contact_regimes_stable"])
+
+
+def grid_of(rows: list[dict], x: str, y: str, column: str):
+    """(xs, ys, Z) of a summary column over two axes; NaN where a case failed or is missing."""
+    xs = sorted({r[x] for r in rows if isinstance(r.get(x), (int, float))})
+    ys = sorted({r[y] for r in rows if isinstance(r.get(y), (int, float))})
+    Z = np.full((len(ys), len(xs)), np.nan)
+    for r in rows:
+        v = r.get(column)
+        if isinstance(v, (int, float)) and r.get(x) in xs and r.get(y) in ys:
+            Z[ys.index(r[y]), xs.index(r[x])] = v
+    return np.array(xs, float), np.array(ys, float), Z
+
+
+def chart_cases(rows: list[dict], axis: str, axes: list[str], design: dict) -> list[dict]:
+    """The rows of a one-axis slice: the other axes at the design values (or their first values)."""
+    others = [a for a in axes if a != axis]
+    fixed = {}
+    for a in others:
+        vals = [r.get(a) for r in rows if r.get(a) != ""]
+        fixed[a] = design.get(a, vals[0] if vals else "")
+    picked = [r for r in rows if all(r.get(a) == v for a, v in fixed.items())]
+    return sorted(picked, key=lambda r: r[axis])

@@ -756,7 +756,7 @@ class StudyConfig:
         if study.kind == "bifurcation":
             cfg = dataclasses.replace(cfg, bifurcation=BifurcationSection.from_dict(d["bifurcation"]))
         if study.kind == "cases":
-            from gearhbm.study.cases import build_cases
+            from gearhbm.study.grid import build_cases
             specs = tuple(d.get("cases", []))
             grid = _table("grid", d.get("grid", {}))
             cfg = dataclasses.replace(cfg, case_specs=specs, grid=grid,
@@ -845,7 +845,7 @@ def _study_kind(d: dict, study: StudySection) -> str:
 
 def _maps_section(d: dict, cfg: "StudyConfig"):
     """[maps] of a multi-case study: its axes must be axes of the cases."""
-    from gearhbm.study.cases import case_axes
+    from gearhbm.study.grid import case_axes
     from gearhbm.study.maps import MapsSection
     from gearhbm.results.summary import numeric_columns
     if cfg.kind != "cases":

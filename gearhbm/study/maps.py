@@ -1,4 +1,4 @@
-"""Design maps of a multi-case study: the ``[maps]`` section and the data its figures show.
+"""The ``[maps]`` section of a multi-case study (what its design-map figures show).
 
 Heat maps of summary columns (peak rms, unstable-band width) over two case axes, and the
 stability chart: for each value of one axis, how many stable period-1 solutions exist at each
@@ -8,7 +8,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
 
 from gearhbm.errors import ConfigError
 
@@ -58,26 +57,3 @@ class MapsSection:
              "design": dict(self.design), "labels": dict(self.labels)}
         d.update({k: getattr(self, k) for k in ("x", "y", "chart") if getattr(self, k) is not None})
         return d
-
-
-def grid_of(rows: list[dict], x: str, y: str, column: str):
-    """(xs, ys, Z) of a summary column over two axes; NaN where a case failed or is missing."""
-    xs = sorted({r[x] for r in rows if isinstance(r.get(x), (int, float))})
-    ys = sorted({r[y] for r in rows if isinstance(r.get(y), (int, float))})
-    Z = np.full((len(ys), len(xs)), np.nan)
-    for r in rows:
-        v = r.get(column)
-        if isinstance(v, (int, float)) and r.get(x) in xs and r.get(y) in ys:
-            Z[ys.index(r[y]), xs.index(r[x])] = v
-    return np.array(xs, float), np.array(ys, float), Z
-
-
-def chart_cases(rows: list[dict], axis: str, axes: list[str], design: dict) -> list[dict]:
-    """The rows of a one-axis slice: the other axes at the design values (or their first values)."""
-    others = [a for a in axes if a != axis]
-    fixed = {}
-    for a in others:
-        vals = [r.get(a) for r in rows if r.get(a) != ""]
-        fixed[a] = design.get(a, vals[0] if vals else "")
-    picked = [r for r in rows if all(r.get(a) == v for a, v in fixed.items())]
-    return sorted(picked, key=lambda r: r[axis])
