@@ -47,9 +47,9 @@ def _params_for(target: str, convention: str | None):
             raise ConfigError("--convention", convention, "only with a preset name (a study file sets its own)")
         src = f"study {cfg.path}"
         return cfg.params(), src, cfg
-    if parameter_sets._key(target) in parameter_sets.available():
+    if parameter_sets.canonical_name(target) in parameter_sets.available():
         return parameter_sets.load_parameter_set(target, convention=convention or "paper"), \
-            f"preset {parameter_sets._key(target)}", None
+            f"preset {parameter_sets.canonical_name(target)}", None
     raise ConfigError("info target", target, "a study folder, a study.toml or a preset name "
                       f"({', '.join(parameter_sets.available())})")
 
@@ -174,9 +174,7 @@ def _cmd_list(args) -> int:
     from gearhbm.study.runner import MANIFEST, find_studies
     print("presets:")
     for name in parameter_sets.available():
-        mod = parameter_sets._SETS[name]
-        doc = (mod.__doc__ or "").strip().splitlines()
-        print(f"  {name:28s} {doc[0] if doc else ''}")
+        print(f"  {name:28s} {parameter_sets.describe(name)}")
     root = Path(args.studies)
     studies = find_studies(root)
     print(f"studies under {root}/:" + ("" if studies else " none"))

@@ -10,7 +10,7 @@ import sys
 import time
 
 
-def _clock(seconds: float) -> str:
+def clock(seconds: float) -> str:
     seconds = max(0.0, float(seconds))
     if seconds < 60:
         return f"{seconds:.1f} s"
@@ -77,12 +77,12 @@ class Progress:
         parts.append(f"{self.points}" + (f"/{self.total}" if self.total else "") + " pts")
         if elapsed > 0 and self.points:
             parts.append(f"{self.points / elapsed:.3g} pt/s")
-        parts.append(_clock(elapsed))
+        parts.append(clock(elapsed))
         f = self.fraction()
         if f is not None:
             parts.append(f"{100 * f:3.0f} %")
             if 0.01 < f < 1:
-                parts.append(f"ETA {_clock(elapsed * (1 - f) / f)}")
+                parts.append(f"ETA {clock(elapsed * (1 - f) / f)}")
         return "  ".join(parts)
 
     def update(self, value: float | None = None, points: int | None = None) -> None:

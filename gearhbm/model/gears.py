@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gearhbm.errors import ConfigError
-from gearhbm.model.params import ModelParams, _vector, as_fraction
+from gearhbm.model.params import ModelParams, checked_vector, as_fraction
 
 CONVENTIONS = ("paper", "physical")
 
@@ -48,20 +48,20 @@ class GearData:
     mesh_phase: float = 0.0
 
     def __post_init__(self):
-        _vector("gears.base_radius", self.base_radius, 4, positive=True)
-        _vector("gears.inertia", self.inertia, 4, positive=True)
-        _vector("gears.mesh_stiffness", self.mesh_stiffness, 2, positive=True)
-        _vector("gears.backlash", self.backlash, 2, positive=True)
-        _vector("gears.torque", [self.torque], 1)
-        _vector("gears.characteristic_length", [self.characteristic_length], 1, positive=True)
+        checked_vector("gears.base_radius", self.base_radius, 4, positive=True)
+        checked_vector("gears.inertia", self.inertia, 4, positive=True)
+        checked_vector("gears.mesh_stiffness", self.mesh_stiffness, 2, positive=True)
+        checked_vector("gears.backlash", self.backlash, 2, positive=True)
+        checked_vector("gears.torque", [self.torque], 1)
+        checked_vector("gears.characteristic_length", [self.characteristic_length], 1, positive=True)
         if (self.mesh_damping is None) == (self.damping_ratio is None):
             raise ConfigError("gears.mesh_damping", self.mesh_damping,
                               "exactly one of mesh_damping [N s/m] or damping_ratio")
         if self.mesh_damping is not None:
-            _vector("gears.mesh_damping", self.mesh_damping, 2, nonnegative=True)
+            checked_vector("gears.mesh_damping", self.mesh_damping, 2, nonnegative=True)
         else:
             z = np.broadcast_to(np.asarray(self.damping_ratio, dtype=float), (2,))
-            _vector("gears.damping_ratio", z, 2, nonnegative=True)
+            checked_vector("gears.damping_ratio", z, 2, nonnegative=True)
         as_fraction("gears.mesh_ratio", self.mesh_ratio)
 
     # --- derived dimensional quantities --------------------------------------------------------

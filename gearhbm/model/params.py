@@ -36,7 +36,7 @@ def _matrix(name, value, n=None):
     return a
 
 
-def _vector(name, value, n, positive=False, nonnegative=False):
+def checked_vector(name, value, n, positive=False, nonnegative=False):
     try:
         a = np.atleast_1d(np.array(value, dtype=float))
     except (TypeError, ValueError):
@@ -142,8 +142,8 @@ class ModelParams:
         W = _matrix("model.stiffness", self.stiffness)
         n = W.shape[0]
         C = _matrix("model.damping", self.damping, n)
-        f = _vector("model.force", self.force, n)
-        b = _vector("model.backlash", self.backlash, n, positive=True)
+        f = checked_vector("model.force", self.force, n)
+        b = checked_vector("model.backlash", self.backlash, n, positive=True)
         ks = _harmonic_blocks("mesh_stiffness", "mesh{}_stiffness", self.mesh_stiffness, n)
         fh = _harmonic_blocks("force_harmonics", "force{}_harmonics", self.force_harmonics, n)
         if ks.shape[0] != n or fh.shape[0] != n:

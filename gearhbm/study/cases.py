@@ -32,7 +32,7 @@ import numpy as np
 
 from gearhbm.errors import ConfigError
 from gearhbm.io import atomic_write_bytes, sha256_file, write_json
-from gearhbm.progress import _clock, log
+from gearhbm.progress import clock, log
 
 from gearhbm.study.grid import axis_values, case_axes
 
@@ -291,8 +291,8 @@ class _Counter:
         elapsed = time.perf_counter() - self.t0
         rate = self.done / elapsed if elapsed > 0 else 0.0
         eta = (self.total - self.done) / rate if rate > 0 else 0.0
-        return (f"[{self.done}/{self.total}, {rate:.3g} tasks/s, {_clock(elapsed)} elapsed"
-                + (f", ETA {_clock(eta)}]" if self.done < self.total else "]"))
+        return (f"[{self.done}/{self.total}, {rate:.3g} tasks/s, {clock(elapsed)} elapsed"
+                + (f", ETA {clock(eta)}]" if self.done < self.total else "]"))
 
 
 def _mark_running(todo, stages) -> None:

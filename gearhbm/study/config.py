@@ -224,7 +224,7 @@ class ModelSection:
                 raise _rename(err, {"preset": "model.preset"}) from None
             overrides = _gear_values("model.overrides",
                                      _table("model.overrides", model.get("overrides", {})))
-            return cls(source="preset", preset=parameter_sets._key(preset), overrides=overrides,
+            return cls(source="preset", preset=parameter_sets.canonical_name(preset), overrides=overrides,
                        label=label, **cls._conversion(model))
         for key in ("convention", "omega_c", "overrides", "dimensionless"):
             if key in model:

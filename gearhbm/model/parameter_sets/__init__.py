@@ -13,14 +13,21 @@ def available() -> list[str]:
     return sorted(_SETS)
 
 
-def _key(name: str) -> str:
+def canonical_name(name: str) -> str:
+    """The registry key of a preset name (case, '_' and ' ' folded; known aliases)."""
     key = str(name).lower().replace("_", "-").replace(" ", "-")
     aliases = {"alshyyabkahraman2005": "al-shyyab-kahraman-2005"}
     return aliases.get(key.replace("-", ""), key)
 
 
+def describe(name: str) -> str:
+    """The first line of a preset's docstring (its citation)."""
+    doc = (_SETS[canonical_name(name)].__doc__ or "").strip().splitlines()
+    return doc[0] if doc else ""
+
+
 def gear_data(name: str, **overrides):
-    key = _key(name)
+    key = canonical_name(name)
     if key not in _SETS:
         best = difflib.get_close_matches(key, _SETS, n=2)
         raise ConfigError("model.preset", name, f"one of {available()}" + (f" (did you mean {best[0]!r}?)" if best else ""))
