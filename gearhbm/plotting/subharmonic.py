@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from gearhbm.plotting import branches as plotting
-from gearhbm.numerics import subharmonic as sh
+from gearhbm.results import period_m as sh
 PERIOD_COLORS = {1: "k", 2: "tab:blue", 4: "tab:red", 8: "tab:green", 16: "tab:purple"}
 NI_PERIOD_MARKERS = {1: "o", 2: "s", 4: "D", 8: "^"}
 
