@@ -139,7 +139,7 @@ def _overlay_branches(cfg, directory: Path) -> dict:
     from gearhbm.numerics.branch_switching import subharmonic_branches
     from gearhbm.study.config import build_model
     from gearhbm.results.records import Branch
-    from gearhbm.plotting.subharmonic import poincare_table
+    from gearhbm.plotting import poincare_table
     bif = cfg.bifurcation
     model = build_model(cfg)
     p1 = Branch.load(directory / RESULTS / "branch")
@@ -151,7 +151,7 @@ def _overlay_branches(cfg, directory: Path) -> dict:
 
 def draw_bifurcation_figures(cfg, directory: Path) -> list[str]:
     """Merge the chunks into results/bifurcation.csv and poincare.csv; draw Fig. 12."""
-    from gearhbm.plotting import branches as plotting
+    from gearhbm import plotting
     from gearhbm.io import atomic_write_bytes
     periods, points = merged_tables(cfg, directory)
     outs = [f"{RESULTS}/bifurcation.csv", f"{RESULTS}/poincare.csv"]

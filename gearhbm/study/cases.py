@@ -526,7 +526,7 @@ def _figures_stage(cfg, directory, tasks, stages, old_stages, save, force, progr
 
 def draw_case_figures(cfg, directory: Path, stages: dict) -> list[str]:
     """One overlaid figure per [figures] kind, a curve family per finished case."""
-    from gearhbm.plotting import branches as plotting
+    from gearhbm import plotting
     from gearhbm.io import atomic_write_bytes, read_csv
     families = []
     for c in cfg.cases:
@@ -554,7 +554,7 @@ def draw_case_figures(cfg, directory: Path, stages: dict) -> list[str]:
 
 def draw_maps(cfg, directory: Path, rows: list[dict]) -> list[str]:
     """Heat maps of the [maps] quantities over (x, y), and the stability chart over (Lambda, chart)."""
-    from gearhbm.plotting import branches as plotting
+    from gearhbm import plotting
     from gearhbm.io import atomic_write_bytes
     from gearhbm.results.summary import chart_cases, grid_of
     from gearhbm.results.summary import read_case, stable_count

@@ -320,7 +320,7 @@ def _run_subharmonics(cfg: StudyConfig, directory: Path, show: bool):
 
 
 def _run_figures(cfg: StudyConfig, directory: Path, inputs: dict, n_mesh: int):
-    from gearhbm.plotting import branches as plotting
+    from gearhbm import plotting
     f = cfg.figures
     if not inputs:
         return {"figures": 0, "message": "no finished results to plot"}, [], "completed"

@@ -82,8 +82,7 @@ def run_subharmonics(model, directory: Path, *, harmonics: int, time_points: int
                      lo: float, hi: float, figure: str | None = "fig02_period2.png", dpi: int = 150,
                      progress=None) -> tuple[dict, list[str]]:
     """Compute, write and summarize the subharmonic branches of a finished single-case study."""
-    from gearhbm.plotting.branches import figure_bytes
-    from gearhbm.plotting.subharmonic import figure_subharmonic
+    from gearhbm.plotting import figure_bytes, figure_subharmonic
     directory = Path(directory)
     res = directory / "results"
     t0 = time.perf_counter()
