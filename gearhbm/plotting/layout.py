@@ -1,0 +1,96 @@
+"""Figures on the Agg canvas (no pyplot state): panels, their finish, legends that fit, bytes out."""
+from __future__ import annotations
+
+import io
+
+import matplotlib
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+# Legends below the panels keep this fraction of the figure's width free at either edge: text
+# widths do not scale exactly with the dpi (hinting), and a legend measured at the figure's dpi
+# must still fit when it is saved at another one.
+LEGEND_MARGIN = 0.04
+
+
+def new_figure(n_panels: int = 1, width: float = 6.0, height: float = 2.6) -> tuple[Figure, list]:
+    """A constrained-layout Figure on its own Agg canvas with `n_panels` axes stacked vertically."""
+    fig = Figure(figsize=(width, height * n_panels), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(n_panels, 1, squeeze=False)[:, 0]
+    return fig, list(axes)
+
+
+def single_axes(width: float, height: float) -> tuple[Figure, object]:
+    """A constrained-layout Figure on its own Agg canvas with one axes (maps, charts)."""
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig, fig.add_subplot(1, 1, 1)
+
+
+def current_axes(ax):
+    """`ax`, or the current pyplot axes when None (interactive use of the plot_* functions)."""
+    if ax is None:
+        import matplotlib.pyplot as plt
+        ax = plt.gca()
+    return ax
+
+
+def figure_legend(fig: Figure, handles, labels=None, max_columns: int = 4, fontsize: float = 7):
+    """A legend below the panels with as many columns (up to `max_columns`) as fit the width.
+
+    Below, not inside: inside it would cover the branches. Its width does not depend on where
+    it is drawn, so it is measured once per trial column count before the figure is laid out.
+    """
+    handles = list(handles)
+    if labels is None:
+        labels = [h.get_label() for h in handles]
+    labels = list(labels)
+    if not handles:
+        return None
+    renderer = fig.canvas.get_renderer() if hasattr(fig.canvas, "get_renderer") else None
+    room = fig.bbox.width * (1 - 2 * LEGEND_MARGIN)
+    for ncol in range(min(max_columns, len(handles)), 0, -1):
+        legend = fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=fontsize,
+                            frameon=False)
+        if renderer is None or ncol == 1 or legend.get_window_extent(renderer).width <= room:
+            return legend
+        legend.remove()
+    return None
+
+
+def unique_handles(ax) -> tuple[list, list]:
+    """Legend handles and labels of `ax`, one per label (several sweeps repeat theirs)."""
+    handles, labels = ax.get_legend_handles_labels()
+    uniq = dict(zip(labels, handles))
+    return list(uniq.values()), list(uniq.keys())
+
+
+def finish_panels(fig: Figure, axes, xlim=None, ylim0: bool = True, legend: bool = True,
+                  max_columns: int = 4):
+    """Panel letters (a), (b), ..., limits, inward ticks and one legend for the whole figure
+    (taken from the first panel, which is the one drawn with labels)."""
+    for k, ax in enumerate(axes):
+        if len(axes) > 1:
+            ax.set_title(f"({chr(ord('a') + k)})", loc="left", fontsize=10)
+        if xlim is not None:
+            ax.set_xlim(*xlim)
+        if ylim0:
+            ax.set_ylim(bottom=0)
+        ax.tick_params(direction="in", top=True, right=True)
+    if legend:
+        figure_legend(fig, *unique_handles(axes[0]), max_columns=max_columns)
+
+
+def figure_bytes(fig: Figure, format: str = "png", dpi: int = 150) -> bytes:
+    """Render a Figure with Agg to bytes (no metadata that changes from run to run)."""
+    buf = io.BytesIO()
+    meta = {"Software": None} if format in ("png", "pdf", "svg") else None
+    if format == "pdf":
+        meta = {"Creator": None, "Producer": None, "CreationDate": None}
+    elif format == "svg":
+        meta = {"Date": None, "Creator": None}
+    # SVG ids are hashes salted with a random value unless a salt is set.
+    with matplotlib.rc_context({"svg.hashsalt": "gearhbm"}):
+        fig.savefig(buf, format=format, dpi=dpi, metadata=meta)
+    return buf.getvalue()
