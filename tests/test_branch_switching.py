@@ -19,6 +19,7 @@ from gearhbm.numerics.continuation import ContinuationOptions, continuation
 from gearhbm.numerics.floquet import Floquet, FloquetOptions
 from gearhbm.numerics.hbm import HarmonicBalance
 from gearhbm.numerics.integrate import IntegrationOptions, steady_state
+from gearhbm.numerics.poincare import state_from_coefficients
 
 E, C, F0, B = 0.2, 0.02, 0.5, 1.0
 
@@ -143,7 +144,7 @@ def test_period2_hb_matches_ni(mathieu, upper_branch):
     i = rows[len(rows) // 2]
     Lam = float(br.param[i])
     c = br.x[i].reshape(1, -1)
-    y0 = bs._orbit_state(c, Lam / 2, 0.0)[:, 0]            # start NI on the HB orbit
+    y0 = state_from_coefficients(c, Lam / 2)               # start NI on the HB orbit
     ss = steady_state(mathieu, Lam, y0=y0, options=IntegrationOptions(transient_periods=200))
     assert ss["period"] == 2
     np.testing.assert_allclose(sh.period_rms(br.x[i], 1, 2), ss["rms"], rtol=5e-3)
@@ -169,8 +170,9 @@ def test_branch_point_switch_finds_the_same_branch(mathieu, upper_branch):
 def test_errors(mathieu):
     with pytest.raises(ConfigError, match="hbm.time_points"):
         bs.locate_doubling(mathieu, X1, 2.0, harmonics=4, time_points=63)
+    hb = HarmonicBalance(mathieu, 4, 64)
     with pytest.raises(ConfigError, match="branch_switching.bounds"):
-        bs._range(2.0, (2.1, 2.3))
+        bs.continue_along(hb, sh.resize(X1, 1, 4), 2.0, np.ones(hb.n), (2.1, 2.3))
     with pytest.raises(ConfigError, match="branch_switching.point"):
         from gearhbm.results.records import SpecialPoint
         bs.switch_at_period_doubling(mathieu, SpecialPoint("fold", 0, 2.0, X1, np.zeros(1)),

@@ -24,6 +24,7 @@ from gearhbm import fourier
 from gearhbm.numerics import subharmonic as sh
 from gearhbm.errors import ConfigError, ContinuationError, ConvergenceError
 from gearhbm.numerics.hbm import HarmonicBalance
+from gearhbm.numerics.roots import bracketed_root
 from gearhbm.results.records import Branch, SpecialPoint
 
 
@@ -109,7 +110,6 @@ def locate_doubling(model, x1, param: float, m1: int = 1, *, harmonics: int, tim
     truncation error; switching needs the HB one, where the embedded solution is exactly on the
     bifurcation of the equations being continued.
     """
-    from scipy.optimize import brentq
     hb1, hb2 = _doubling_hbs(model, m1, harmonics, time_points)
     P = _path(model, parameter, P0, Lambda if parameter != "Lambda" else param)
     cache = {}
@@ -151,18 +151,46 @@ def locate_doubling(model, x1, param: float, m1: int = 1, *, harmonics: int, tim
         x, x2, v, s = cache[param]
         return DoublingPoint(param, x2, v, 2 * m1, hb2.R, s, located=False)
     near = xl if lo < param else xr
-    lam = brentq(lambda l: test(l, near)[0], lo, hi, xtol=xtol)
+    lam = bracketed_root(lambda l: test(l, near)[0], lo, hi, xtol=xtol)
     x, x2, v, s = cache[lam]
     return DoublingPoint(float(lam), x2, v, 2 * m1, hb2.R, s, located=True)
 
 
 # --- the Floquet eigenvector ------------------------------------------------------------------
-def _orbit_state(c, w0, t):
-    """[p, p'] (2L, len(t)) of the orbit with coefficient blocks c (L, 2R+1)."""
-    R = (c.shape[1] - 1) // 2
-    tau = w0 * np.atleast_1d(t)
-    D = fourier.derivative_matrix(R)
-    return np.vstack([fourier.evaluate(c, tau), w0 * fourier.evaluate(c @ D.T, tau)])
+def _variational_flow(model, c: np.ndarray, T: float, P, v: np.ndarray, samples: int, rtol: float):
+    """z(t_j) = Phi(t_j) v at t_j = j T / samples, j = 0..samples-1, along the HB orbit c.
+
+    CVODES (Adams, functional iteration: the problem is not stiff and needs no Jacobian) on the
+    variational equation z' = J(t, p(t)) z in scaled time s = t / T, with the orbit p(t) written
+    out as its Fourier series, so the model's CasADi Jacobian is evaluated on the exact orbit.
+    """
+    import casadi as ca
+    L = model.n_mesh
+    nc = c.shape[1]
+    R = (nc - 1) // 2
+    s, z = ca.SX.sym("s"), ca.SX.sym("z", 2 * L)
+    w0 = 2 * np.pi / T
+    t = T * s
+    basis = ca.vertcat(1, *[f(k * w0 * t) for k in range(1, R + 1) for f in (ca.cos, ca.sin)])
+    dbasis = ca.vertcat(0, *[g for k in range(1, R + 1)
+                             for g in (-k * w0 * ca.sin(k * w0 * t), k * w0 * ca.cos(k * w0 * t))])
+    C = ca.DM(c)
+    y = ca.vertcat(ca.mtimes(C, basis), ca.mtimes(C, dbasis))
+    ts, ys = ca.SX.sym("t"), ca.SX.sym("y", 2 * L)
+    A = ca.Function("A", [ts, ys], [ca.jacobian(model.rhs()(ts, ys, ca.DM(np.asarray(P, dtype=float))), ys)])
+    ode = T * ca.mtimes(A(t, y), z)
+    grid = (np.arange(1, samples) / samples).tolist()
+    F = ca.integrator("variational_flow", "cvodes", {"t": s, "x": z, "ode": ode}, 0.0, grid,
+                      {"reltol": rtol, "abstol": rtol * 1e-2, "linear_multistep_method": "adams",
+                       "nonlinear_solver_iteration": "functional", "max_num_steps": 100000,
+                       "disable_internal_warnings": True})
+    try:
+        Z = np.array(F(x0=v)["xf"], dtype=float).reshape(2 * L, -1)
+    except RuntimeError as err:
+        raise ConvergenceError(f"variational equation: {str(err).splitlines()[-1]}") from None
+    if not np.all(np.isfinite(Z)):
+        raise ConvergenceError("variational equation: the solution is not finite")
+    return np.hstack([np.asarray(v, dtype=float)[:, None], Z])
 
 
 def floquet_direction(model, x1, P, m1: int = 1, harmonics2: int | None = None, *,
@@ -170,14 +198,12 @@ def floquet_direction(model, x1, P, m1: int = 1, harmonics2: int | None = None, 
     """Odd-order direction of the critical Floquet eigenvector of a period-m1 orbit.
 
     The eigenvector v of the multiplier nearest -1 of the monodromy matrix (``Floquet``) is
-    carried along one period, z(t) = Phi(t) v (scipy DOP853 on the variational equation with
-    the model's CasADi Jacobian), extended by z(t + T) = -z(t), and its position components are
+    carried along one period, z(t) = Phi(t) v (CVODES on the variational equation with the
+    model's CasADi Jacobian), extended by z(t + T) = -z(t), and its position components are
     projected on the 2 m1 basis with harmonics2 orders.
 
     Returns (direction (L (2 R2 + 1),) unit, multiplier).
     """
-    import casadi as ca
-    from scipy.integrate import solve_ivp
     from gearhbm.numerics.floquet import Floquet
     L = model.n_mesh
     c = np.asarray(x1, dtype=float).reshape(L, -1)
@@ -190,19 +216,7 @@ def floquet_direction(model, x1, P, m1: int = 1, harmonics2: int | None = None, 
     v = np.real(V[:, i])
     v /= np.linalg.norm(v)
     T = fl.period(P)
-    w0 = 2 * np.pi / T
-    t, y, Ps = ca.SX.sym("t"), ca.SX.sym("y", 2 * L), ca.SX.sym("P", model.layout.size)
-    A = ca.Function("A", [t, y, Ps], [ca.jacobian(model.rhs()(t, y, Ps), y)])
-
-    def rhs(tt, z):
-        yy = _orbit_state(c, w0, tt)[:, 0]
-        return np.asarray(A(tt, yy, P)) @ z
-
-    ts = T * np.arange(samples) / samples
-    sol = solve_ivp(rhs, (0.0, T), v, method="DOP853", t_eval=ts, rtol=rtol, atol=rtol * 1e-2)
-    if not sol.success:
-        raise ConvergenceError(f"variational equation: {sol.message}")
-    z = sol.y[:L]
+    z = _variational_flow(model, c, T, P, v, samples, rtol)[:L]
     z2 = np.hstack([z, -z])                                   # z(t + T) = -z(t)
     coef = fourier.coefficients_from_samples(z2, min(R2, samples - 1))
     d = sh.resize(coef.ravel(), L, R2)
