@@ -26,13 +26,18 @@ def sample_angles(Q: int) -> np.ndarray:
     return 2 * np.pi * np.arange(Q) / Q
 
 
-def synthesis_matrix(R: int, Q: int) -> np.ndarray:
-    """E (Q x 2R+1): samples = E @ coefficients (the inverse DFT)."""
-    tau = sample_angles(Q)
-    cols = [np.ones(Q)]
+def basis_rows(R: int, tau) -> np.ndarray:
+    """E (len(tau) x 2R+1) with x(tau) = E @ coefficients, at any angles tau."""
+    tau = np.asarray(tau, dtype=float)
+    cols = [np.ones_like(tau)]
     for k in range(1, R + 1):
         cols += [np.cos(k * tau), np.sin(k * tau)]
     return np.stack(cols, axis=1)
+
+
+def synthesis_matrix(R: int, Q: int) -> np.ndarray:
+    """E (Q x 2R+1): samples = E @ coefficients (the inverse DFT)."""
+    return basis_rows(R, sample_angles(Q))
 
 
 def analysis_matrix(R: int, Q: int) -> np.ndarray:

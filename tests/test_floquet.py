@@ -11,7 +11,7 @@ from scipy.optimize import brentq
 
 import gearhbm
 from gearhbm import ConfigError, GearTrainModel, ModelParams
-from gearhbm.errors import ConvergenceError
+from gearhbm.errors import ArgumentError, ConvergenceError
 from gearhbm.fourier import coefficients_from_samples, evaluate
 from gearhbm.numerics.floquet import (Floquet, FloquetOptions, FloquetResult, classify_crossing,
                              crossing_between)
@@ -315,24 +315,24 @@ def test_analyse_many_matches_analyse(preset):
     threaded = F.analyse_many(X, Ps, parallelization="thread")
     for r, t in zip(many, threaded):
         np.testing.assert_allclose(t.monodromy, r.monodromy, rtol=1e-13, atol=1e-13)
-    with pytest.raises(ConfigError, match="floquet.parallelization"):
+    with pytest.raises(ArgumentError, match="^parallelization"):
         F.analyse_many(X, Ps, parallelization="gpu")
 
 
 def test_bad_inputs_name_the_field(preset):
     model = GearTrainModel(preset)
     F = Floquet(model, R3, options=INTERP)
-    with pytest.raises(ConfigError, match="floquet.x"):
+    with pytest.raises(ArgumentError, match="^x = "):
         F.monodromy(np.zeros(5), model.P(1.0))
-    with pytest.raises(ConfigError, match="floquet.P"):
+    with pytest.raises(ArgumentError, match="^P = "):
         F.monodromy(crossing_orbit(), np.zeros(3))
-    with pytest.raises(ConfigError, match="Lambda"):
+    with pytest.raises(ArgumentError, match="^Lambda"):
         F.monodromy(crossing_orbit(), model.P(-1.0))
-    with pytest.raises(ConfigError, match="floquet.x"):
+    with pytest.raises(ArgumentError, match="^x = "):
         F.monodromy(np.full(2 * NC3, np.nan), model.P(1.0))
-    with pytest.raises(ConfigError, match="hbm.harmonics"):
+    with pytest.raises(ArgumentError, match="^harmonics"):
         Floquet(model, 0)
-    with pytest.raises(ConfigError, match="stability.period_multiple"):
+    with pytest.raises(ArgumentError, match="^period_multiple"):
         Floquet(model, 3, period_multiple=0)
 
 
@@ -380,3 +380,17 @@ def test_batched_analysis_is_bit_identical_across_refinement_levels(preset):
             np.testing.assert_array_equal(b.multipliers, one.multipliers)
     with pytest.raises(ConfigError, match="stability.threads"):
         FloquetOptions(threads=-1)
+
+
+def test_built_functions_live_in_the_caches_registry(preset):
+    from gearhbm import caches
+    from gearhbm.numerics.floquet import clear_cache
+    model = GearTrainModel(preset)
+    clear_cache()
+    assert caches.sizes()["floquet"] == 0
+    Floquet(model, R3, options=INTERP)
+    assert caches.sizes()["floquet"] == 1
+    Floquet(model, R3, options=INTERP)          # another instance of the same shape: no rebuild
+    assert caches.sizes()["floquet"] == 1
+    caches.clear()
+    assert caches.sizes()["floquet"] == 0

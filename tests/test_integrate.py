@@ -4,6 +4,7 @@ import pytest
 
 import gearhbm
 from gearhbm import ConfigError, ConvergenceError, ModelParams
+from gearhbm import caches
 from gearhbm.numerics import integrate as ni
 from gearhbm.model.clearance import dead_zone_np
 from gearhbm.numerics.integrate import IntegrationOptions, simulate, steady_state, sweep
@@ -74,11 +75,27 @@ def test_simulate_grid_and_initial_state(paper):
 
 
 def test_integrator_built_once_per_shape(paper):
-    ni.clear_cache()
+    caches.clear("integrate")
+    assert caches.sizes()["integrate"] == 0
     steady_state(paper, 0.6, options=IntegrationOptions(transient_periods=5))
-    n = len(ni._CACHE)
+    n = caches.sizes()["integrate"]
+    assert n > 0
     steady_state(paper, 0.9, options=IntegrationOptions(transient_periods=5))
-    assert len(ni._CACHE) == n        # a new Lambda reuses the compiled integrators
+    assert caches.sizes()["integrate"] == n        # a new Lambda reuses the compiled integrators
+    ni.clear_cache()
+    assert caches.sizes()["integrate"] == 0
+
+
+def test_one_period_detector_for_steady_states_and_maps():
+    # steady_state's period and residuals come from the same detector as the Poincare sweeps.
+    from gearhbm.numerics.periods import detect_period, period_residuals
+    cycle = np.array([[0.0, 1.0], [1.0, 0.0], [2.0, -1.0]])
+    x = np.tile(cycle, (8, 1)) + 1e-9 * np.arange(24)[:, None]
+    m, res = detect_period(x, 4, 1e-6, 2.0, residuals=True)
+    assert m == 3 and res.shape == (4,) and res[2] < 1e-6 < res[0]
+    np.testing.assert_array_equal(res, period_residuals(x, 4, 2.0))
+    assert detect_period(x, 2, 1e-6, 2.0) == 0
+    assert detect_period(x, 4, 1e-6) == 3        # scale: the largest |x| on the map
 
 
 def test_divergence_raises_convergence_error():

@@ -33,9 +33,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from gearhbm import fourier
+from gearhbm import caches, fourier
 from gearhbm.validation import is_int as _is_int
 from gearhbm.errors import ConfigError, ConvergenceError
+from gearhbm.numerics.periods import detect_period
 from gearhbm.results.records import SweepResult, contact_regime
 
 __all__ = ["IntegrationOptions", "simulate", "steady_state", "sweep", "clear_cache"]
@@ -150,13 +151,13 @@ def _options(options) -> IntegrationOptions:
 # Keyed by model class and shape (the only structural inputs of the right-hand side), the output
 # grid and the solver settings. Building one takes ~1 ms, so a small LRU bound is enough to keep
 # simulate() calls with many different lengths from growing memory without limit.
-_CACHE: "OrderedDict[tuple, ca.Function]" = OrderedDict()
+_CACHE: "OrderedDict[tuple, ca.Function]" = caches.register("integrate", OrderedDict())
 _CACHE_SIZE = 64
 
 
 def clear_cache() -> None:
     """Forget every cached integrator (they are rebuilt on demand)."""
-    _CACHE.clear()
+    caches.clear("integrate")
 
 
 def _integrator(model, n_periods: int, per_period: int, opts: IntegrationOptions) -> ca.Function:
@@ -260,20 +261,6 @@ def simulate(model, Lambda: float, y0=None, periods: int = 10, samples_per_perio
     return t, np.vstack([y[None, :], X])
 
 
-def _detect_period(poincare: np.ndarray, max_period: int, tol: float, scale: float):
-    """Smallest m <= max_period with max_k |x_{k+m} - x_k|_inf <= tol * scale (0 if none).
-
-    Also returns the relative residual of every m = 1..max_period (diagnostics).
-    """
-    res = np.full(max_period, np.inf)
-    n = poincare.shape[0]
-    for m in range(1, max_period + 1):
-        if n - m >= 1:
-            res[m - 1] = np.max(np.abs(poincare[m:] - poincare[:-m])) / scale
-    ok = np.flatnonzero(res <= tol)
-    return (int(ok[0]) + 1 if ok.size else 0), res
-
-
 def steady_state(model, Lambda: float, y0=None, options: IntegrationOptions | None = None) -> dict:
     """Steady-state response at one mesh frequency by long-time integration.
 
@@ -315,7 +302,7 @@ def steady_state(model, Lambda: float, y0=None, options: IntegrationOptions | No
     X = np.vstack([y[None, :], X])
     poincare = X[opts.transient_periods:]
     scale = max(float(np.max(np.abs(poincare))), float(np.max(model.params.backlash)))
-    m, residuals = _detect_period(poincare, opts.max_period, opts.period_tol, scale)
+    m, residuals = detect_period(poincare, opts.max_period, opts.period_tol, scale, residuals=True)
 
     M = m if m else opts.record_periods
     Q = opts.samples_per_period

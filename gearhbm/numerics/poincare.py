@@ -2,29 +2,18 @@
 
 ``detect_period`` classifies a sequence of Poincare-map samples by the smallest period m <=
 max_period with |x_{k+m} - x_k| <= tol * scale (0: not periodic, chaotic or quasi-periodic, or
-periodic above max_period). ``poincare_sweep`` follows one attractor along Lambda, each value
+periodic above max_period); it lives in :mod:`gearhbm.numerics.periods`, shared with the NI
+steady states. ``poincare_sweep`` follows one attractor along Lambda, each value
 starting from the last state of the previous one (the paper's Fig. 12).
 """
 from __future__ import annotations
 
 import numpy as np
 
+from gearhbm.numerics.integrate import IntegrationOptions, simulate
+from gearhbm.numerics.periods import detect_period
 
-def detect_period(poincare: np.ndarray, max_period: int, tol: float, scale: float | None = None) -> int:
-    """Smallest m <= max_period with max_k |x_{k+m} - x_k|_inf <= tol * scale; 0 if none.
-
-    poincare : (N, d) successive map samples (N >= 2 max_period for a fair test of every m).
-    scale : default the largest |x| on the map.
-    """
-    x = np.asarray(poincare, dtype=float)
-    if x.ndim == 1:
-        x = x[:, None]
-    if scale is None:
-        scale = max(float(np.max(np.abs(x))), 1e-300)
-    for m in range(1, max_period + 1):
-        if x.shape[0] - m >= 1 and np.max(np.abs(x[m:] - x[:-m])) <= tol * scale:
-            return m
-    return 0
+__all__ = ["detect_period", "poincare_sweep", "state_from_coefficients", "upper_state"]
 
 
 def state_from_coefficients(coeffs: np.ndarray, w0: float) -> np.ndarray:
@@ -66,7 +55,6 @@ def poincare_sweep(model, Lambdas, y0=None, transient_periods: int = 400, points
 
     Returns {"Lambda" (n,), "period" (n,), "poincare" (n, points, 2L)}.
     """
-    from gearhbm.numerics.integrate import IntegrationOptions, simulate
     opts = IntegrationOptions(rtol=rtol, atol=atol)
     lam = np.asarray(Lambdas, dtype=float)
     y = y0

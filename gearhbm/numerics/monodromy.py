@@ -1,0 +1,284 @@
+"""The CasADi functions (x, P) -> monodromy matrix M of Floquet analysis, built once per shape.
+
+Two builders (see :mod:`gearhbm.numerics.floquet` for why and how fast): fixed-step RK4 on
+constant stage tables (JIT-compiled), and a CVODES reference in scaled time. Both take the HB
+coefficients x and the flat parameter vector P as inputs, so no parameter change rebuilds
+anything. Built functions are kept in the "floquet" cache of :mod:`gearhbm.caches`, shared by
+every model instance of the same shape.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import tempfile
+import time
+from dataclasses import replace
+
+import casadi as ca
+import numpy as np
+
+from gearhbm import caches, fourier
+from gearhbm.model.equations import ParameterLayout, Shape, clearance, excitation
+from gearhbm.numerics.floquet_options import FloquetOptions
+
+_log = logging.getLogger(__name__)
+
+
+# --- symbolic building blocks -----------------------------------------------------------------
+def _slope_functions(layout: ParameterLayout):
+    """dg_l/dp(p, P) for each mesh, by CasADi differentiation of the model's clearance."""
+    ps = ca.SX.sym("p")
+    P = ca.SX.sym("P", layout.size)
+    return [ca.Function(f"dg{l + 1}", [ps, P], [ca.jacobian(clearance(layout, P, ps, l), ps)])
+            for l in range(layout.shape.n_mesh)]
+
+
+def _step_rhs(Z, S, W, C, L):
+    """A Z for A = [[0, I], [-W diag(S), -C]] without forming A (S: L x 1 stage slopes)."""
+    top, bot = Z[:L, :], Z[L:, :]
+    return ca.vertcat(bot, -ca.mtimes(W, ca.repmat(S, 1, 2 * L) * top) - ca.mtimes(C, bot))
+
+
+def _mats(layout: ParameterLayout, P):
+    s = layout.split(P)
+    L = layout.shape.n_mesh
+    W = ca.vertcat(*[ca.horzcat(*s["W"][i]) for i in range(L)])
+    C = ca.vertcat(*[ca.horzcat(*s["C"][i]) for i in range(L)])
+    return W, C
+
+
+def _kappa_coefficients(layout: ParameterLayout, P):
+    """Stiffness harmonics of each mesh with the mesh phase folded in (L*K*2 column).
+
+    kappa_l = 1 + sum_h a_h cos(h th_l) + b_h sin(h th_l) with th_2 = n Lambda t + Gamma, as in
+    ``model.excitation``; writing th_2 = th0 + Gamma turns it into 1 + sum_h a'_h cos(h th0) +
+    b'_h sin(h th0) with (a', b') rotated by h Gamma. Then the cos/sin at every RK4 stage are
+    constants (th0 is a fixed fraction of the period) and no trigonometry runs per call.
+    """
+    s = layout.split(P)
+    out = []
+    for l in range(layout.shape.n_mesh):
+        for h in range(layout.shape.n_stiffness_harmonics):
+            a, b = s["kh"][l][h]
+            if l == 0:
+                out += [a, b]
+            else:
+                c, sn = ca.cos((h + 1) * s["phase"]), ca.sin((h + 1) * s["phase"])
+                out += [a * c + b * sn, b * c - a * sn]
+    return ca.vertcat(*out) if out else ca.SX(0, 1)
+
+
+def _stage_table(shape: Shape, R: int, m: int, N: int, average: bool) -> np.ndarray:
+    """Constant inputs of the stage function at the 2N half-step stage times s_j = j / (2N).
+
+    Rows: Fourier basis (2R+1) at tau = w0 t = 2 pi s, its d/dtau (2R+1), cos/sin(h th0_l) of
+    every mesh and stiffness harmonic, and the half-width in tau of the window averaged over.
+    th0_1 = Lambda t = 2 pi q m s and th0_2 = n Lambda t - Gamma = 2 pi num m s (integers: exact).
+    """
+    L, K, q = shape.n_mesh, shape.n_stiffness_harmonics, shape.ratio_den
+    j = np.arange(2 * N)
+    s = j / (2 * N)
+    tau = 2 * np.pi * s
+    B = fourier.basis_rows(R, tau)
+    dB = np.zeros_like(B)
+    for k in range(1, R + 1):
+        dB[:, 2 * k - 1] = -k * np.sin(k * tau)
+        dB[:, 2 * k] = k * np.cos(k * tau)
+    rows = [B.T, dB.T]
+    for l in range(L):
+        mult = q * m if l == 0 else shape.ratio_num * m
+        for h in range(1, K + 1):
+            th = 2 * np.pi * ((h * mult * j) % (2 * N)) / (2 * N)   # reduce first: exact period
+            rows += [np.cos(th)[None], np.sin(th)[None]]
+    # Windows that tile the period with the Simpson weights of RK4: a step node carries h/3
+    # (h/6 either side), a step midpoint 2h/3 (h/3 either side); in tau, h = 2 pi / N.
+    half = np.where(j % 2 == 0, 1.0 / 6, 1.0 / 3) * 2 * np.pi / N
+    rows.append((half if average else 0 * half)[None])
+    return np.vstack(rows)
+
+
+# Smallest averaging window (in units of p). Below it the divided difference would lose digits
+# (rounding ~ 1e-16 |p| / d); at 1e-6 that is ~1e-10 of the slope, and a window this narrow
+# only blurs a crossing by 1e-6 in p.
+_MIN_WINDOW = 1e-6
+
+
+def _stage_function(layout: ParameterLayout, R: int, average: bool) -> ca.Function:
+    """kappa_l(t_j) * g_l'(p_l(t_j)) at one stage, from a column of the stage table.
+
+    ``average=False``: g' is CasADi's derivative of the model's clearance at p(t_j).
+    ``average=True``: g' is replaced by its mean over the stage's window under a linear model of
+    p there, [g(p + d) - g(p - d)] / (2 d) with d = |dp/dtau| * half-width (the same clearance
+    expression). For the exact dead zone this resolves the crossing time of +-b inside a step:
+    fixed-step RK4 goes from O(h) (the jump of g') to O(h^2), measured.
+    """
+    sh = layout.shape
+    L, K, nc = sh.n_mesh, sh.n_stiffness_harmonics, 2 * R + 1
+    col = ca.SX.sym("c", 2 * nc + 2 * L * K + 1)
+    x = ca.SX.sym("x", L * nc)
+    kc = ca.SX.sym("kc", 2 * L * K)
+    P = ca.SX.sym("P", layout.size)
+    ps = ca.SX.sym("p")
+    out = []
+    for l in range(L):
+        xl = x[l * nc:(l + 1) * nc]
+        p = ca.dot(col[:nc], xl)
+        g = clearance(layout, P, ps, l)
+        if average:
+            d = ca.fmax(ca.fabs(ca.dot(col[nc:2 * nc], xl)) * col[-1], _MIN_WINDOW)
+            dg = (ca.substitute(g, ps, p + d) - ca.substitute(g, ps, p - d)) / (2 * d)
+        else:
+            dg = ca.substitute(ca.jacobian(g, ps), ps, p)
+        kap = 1
+        for h in range(K):
+            r, c = 2 * nc + 2 * (l * K + h), 2 * (l * K + h)
+            kap = kap + kc[c] * col[r] + kc[c + 1] * col[r + 1]
+        out.append(kap * dg)
+    return ca.Function("floquet_stage", [col, x, kc, P], [ca.vertcat(*out)])
+
+
+def _block_size(N: int) -> int:
+    """RK4 steps unrolled per mapaccum iteration (measured: 8 is ~10 % faster than 1, and its
+    SX block of ~6000 instructions still JIT-compiles in under a second)."""
+    for b in (8, 4, 2):
+        if N % b == 0:
+            return b
+    return 1
+
+
+def _build_rk4(shape: Shape, R: int, m: int, opts: FloquetOptions, slope: str) -> ca.Function:
+    layout = ParameterLayout(shape)
+    L, q = shape.n_mesh, shape.ratio_den
+    nc = 2 * R + 1
+    N = opts.steps * q * m          # steps per mesh-1 cycle 2 pi / Lambda
+    B = _block_size(N)
+    average = slope == "average"
+
+    # Stage table columns of each block of B steps: stages 2Bj .. 2B(j+1) (the last one is the
+    # first of the next block; stage 2N is stage 0 because A is T-periodic).
+    table = _stage_table(shape, R, m, N, average)
+    cols = (2 * B * np.arange(N // B)[:, None] + np.arange(2 * B + 1)[None, :]) % (2 * N)
+    blocks = ca.DM(table[:, cols.ravel()])
+    nr = table.shape[0]
+
+    # One block: the 2B+1 stage slopes, then B classical RK4 steps of Z' = A(t) Z, all SX.
+    # The steps are a mapaccum of this block rather than one expanded graph: fully expanded,
+    # the 2N stages alone are ~10^5 SX instructions and take gcc minutes to compile.
+    stage = _stage_function(layout, R, average)
+    Zs = ca.SX.sym("Z", 2 * L, 2 * L)
+    Ts = ca.SX.sym("T", nr, 2 * B + 1)
+    xs = ca.SX.sym("x", L * nc)
+    kc = ca.SX.sym("kc", 2 * L * shape.n_stiffness_harmonics)
+    Ps = ca.SX.sym("P", layout.size)
+    S = [stage(Ts[:, i], xs, kc, Ps) for i in range(2 * B + 1)]
+    W, C = _mats(layout, Ps)
+    h = 2 * np.pi * q * m / (N * Ps[0])       # from P: Lambda stays an input
+    Z = Zs
+    for k in range(B):
+        s0, s1, s2 = S[2 * k], S[2 * k + 1], S[2 * k + 2]
+        k1 = _step_rhs(Z, s0, W, C, L)
+        k2 = _step_rhs(Z + h / 2 * k1, s1, W, C, L)
+        k3 = _step_rhs(Z + h / 2 * k2, s1, W, C, L)
+        k4 = _step_rhs(Z + h * k3, s2, W, C, L)
+        Z = Z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    block = ca.Function("floquet_rk4_block", [Zs, Ts, xs, kc, Ps], [Z])
+    acc = block.mapaccum("floquet_rk4_steps", N // B)
+
+    Pk = ca.SX.sym("P", layout.size)
+    kcoef = ca.Function("floquet_kappa", [Pk], [_kappa_coefficients(layout, Pk)])
+    xm = ca.MX.sym("x", L * nc)
+    Pm = ca.MX.sym("P", layout.size)
+    Zall = acc(ca.MX.eye(2 * L), blocks, xm, kcoef(Pm), Pm)
+    M = Zall[:, -2 * L:]
+    fopts = {}
+    if opts.jit:
+        # -O1: as fast as -O3 here (within 10 %) and compiles in 0.65 s instead of 1.1 s.
+        # -ffinite-math-only lets gcc inline fmax/fmin (the dead zone) as maxsd/minsd instead of
+        # calling libm: 100 -> 63 us per call. Safe here: inputs are checked finite before the
+        # call, the output after it, and C fmax already swallows NaN.
+        fopts = {"jit": True, "compiler": "shell", "jit_temp_suffix": True,
+                 "jit_options": {"flags": ["-O1", "-ffinite-math-only", "-w"], "verbose": False,
+                                 "directory": _jit_directory()}}
+    return ca.Function("floquet_rk4", [xm, Pm], [M], ["x", "P"], ["M"], fopts)
+
+
+_JIT_DIR: list = []
+
+
+def _jit_directory() -> str:
+    """A private temporary folder for the generated C and shared objects, so that JIT compiles
+    never litter the user's working directory (CasADi deletes its files when the functions are
+    freed; a hard-killed run leaves them in the system temp folder, not in the study)."""
+    if not _JIT_DIR:
+        _JIT_DIR.append(tempfile.mkdtemp(prefix="gearhbm_jit_") + os.sep)
+    return _JIT_DIR[0]
+
+
+def _build_cvodes(shape: Shape, R: int, m: int, opts: FloquetOptions) -> ca.Function:
+    layout = ParameterLayout(shape)
+    L, q = shape.n_mesh, shape.ratio_den
+    nc = 2 * R + 1
+    x = ca.SX.sym("x", L * nc)
+    P = ca.SX.sym("P", layout.size)
+    s = ca.SX.sym("s")                      # scaled time t / T in [0, 1]
+    z = ca.SX.sym("z", 4 * L * L)
+    T = 2 * np.pi * q * m / P[0]
+    tau = 2 * np.pi * s
+    basis = ca.vertcat(1, *[f(k * tau) for k in range(1, R + 1) for f in (ca.cos, ca.sin)])
+    kap, _ = excitation(layout, P, 2 * np.pi * q * m * s)
+    dg = _slope_functions(layout)
+    S = ca.vertcat(*[kap[l] * dg[l](ca.dot(basis, x[l * nc:(l + 1) * nc]), P) for l in range(L)])
+    W, C = _mats(layout, P)
+    Z = ca.reshape(z, 2 * L, 2 * L)
+    ode = T * ca.vec(_step_rhs(Z, S, W, C, L))
+    iopts = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_num_steps,
+             "disable_internal_warnings": True}
+    if opts.cvodes_method == "adams":
+        iopts.update(linear_multistep_method="adams", nonlinear_solver_iteration="functional")
+    F = ca.integrator("floquet_cvodes_int", "cvodes",
+                      {"x": z, "p": ca.vertcat(x, P), "t": s, "ode": ode}, 0.0, 1.0, iopts)
+    xm = ca.MX.sym("x", L * nc)
+    Pm = ca.MX.sym("P", layout.size)
+    zf = F(x0=ca.vec(ca.DM.eye(2 * L)), p=ca.vertcat(xm, Pm))["xf"]
+    return ca.Function("floquet_cvodes", [xm, Pm], [ca.reshape(zf, 2 * L, 2 * L)], ["x", "P"], ["M"])
+
+
+# Shared across model instances: the functions depend only on the shape, R, m and the options
+# that change the numbers (not unstable_tol / liouville_tol, which only judge them).
+_CACHE: dict = caches.register("floquet", {})
+BUILD_SECONDS: dict = {}       # build (incl. JIT compile) time per cache key, for reports
+
+
+def cache_key(shape: Shape, R: int, m: int, opts: FloquetOptions, slope: str):
+    if opts.method == "rk4":
+        return (shape, R, m, "rk4", opts.steps, bool(opts.jit), slope)
+    return (shape, R, m, "cvodes", opts.rtol, opts.atol, opts.cvodes_method, opts.max_num_steps)
+
+
+def monodromy_function(shape: Shape, R: int, m: int, opts: FloquetOptions, slope: str | None) -> ca.Function:
+    """The (x, P) -> M function of these sizes and options (built, and JIT-compiled, once)."""
+    key = cache_key(shape, R, m, opts, slope)
+    f = _CACHE.get(key)
+    if f is None:
+        t0 = time.perf_counter()
+        if opts.method == "cvodes":
+            f = _build_cvodes(shape, R, m, opts)
+        else:
+            try:
+                f = _build_rk4(shape, R, m, opts, slope)
+            except RuntimeError as err:
+                if not opts.jit:
+                    raise
+                # No working C compiler: same numbers, interpreted (about 6x slower).
+                _log.error("JIT compilation of the Floquet RK4 function failed (%s); using the "
+                           "interpreted function", str(err).splitlines()[0])
+                f = _build_rk4(shape, R, m, replace(opts, jit=False), slope)
+        BUILD_SECONDS[key] = time.perf_counter() - t0
+        _CACHE[key] = f
+    return f
+
+
+def clear_cache() -> None:
+    """Forget every built function (the next Floquet rebuilds and recompiles)."""
+    _CACHE.clear()
+    BUILD_SECONDS.clear()
