@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from gearhbm.numerics.continuation import ContinuationOptions
-from gearhbm.design.space import DesignSpace, DesignVariable, rectangular_wave, stiffness_harmonics
+from gearhbm.design.space import DesignSpace, DesignVariable, stiffness_harmonics
+from gearhbm.model.stiffness import contact_ratio_harmonics
 from gearhbm.errors import ConfigError
 from gearhbm.numerics.floquet import FloquetOptions
 from gearhbm.numerics.hbm import HarmonicBalance
@@ -50,6 +51,10 @@ def linear_peak(c):
 
 
 # --- the rectangular-wave stiffness --------------------------------------------------------------
+def rectangular_wave(e, K):
+    return [a for a, _ in contact_ratio_harmonics(e, K)]
+
+
 def test_rectangular_wave_gives_the_paper_amplitudes():
     # Fig. 8: contact ratios 1.5, 1.7, 1.8, 1.9 -> kappa 0.42, 0.3, 0.2, 0.1; Fig. 11: 1.7 -> -0.18, 0.04.
     got = [rectangular_wave(e, 1)[0] for e in (1.5, 1.7, 1.8, 1.9)]

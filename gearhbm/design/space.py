@@ -6,44 +6,34 @@ A design variable is either
   ``C11``, ``b``, ``kappa``, ``k2_c1``, ``damping_scale``, ...), entering P linearly through
   ``layout.path``; or
 * the contact ratio ``contact_ratio1`` / ``contact_ratio2`` of a mesh, which sets every stiffness
-  harmonic of that mesh through the rectangular-wave mesh stiffness (:func:`rectangular_wave`).
+  harmonic of that mesh through the rectangular-wave mesh stiffness
+  (:func:`gearhbm.model.stiffness.contact_ratio_harmonics`, single-pair ratio 1/2).
 
 ``P(d, Lambda)`` is written with operations that work on NumPy floats and CasADi MX alike, so the
 NLP differentiates through it exactly.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
 from gearhbm.errors import ConfigError
+from gearhbm.model.stiffness import contact_ratio_harmonics
 
 CONTACT_RATIO = ("contact_ratio1", "contact_ratio2")
 
 
-def rectangular_wave(contact_ratio, harmonics: int):
-    """Fourier cosine coefficients a_1..a_K of the normalized rectangular-wave mesh stiffness.
-
-    With contact ratio e in (1, 2), two tooth pairs carry the load for the fraction e - 1 of a
-    mesh cycle and one pair for the rest; a pair has stiffness k, so k(t) / mean = 1 + sum_h
-    a_h cos(h theta) with a_h = 2 sin(h pi (e - 1)) / (h pi e) (two-pair zone centred on
-    theta = 0). e = 1.5, 1.7, 1.8, 1.9 give a_1 = 0.42, 0.30, 0.21, 0.10: the paper's Fig. 8
-    values, and e = 1.7 gives a_2 = -0.18, a_3 = 0.04 (its Fig. 11).
-    Works on floats and on CasADi symbols (returns a list of K expressions).
-    """
-    sin = ca.sin if isinstance(contact_ratio, (ca.MX, ca.SX)) else math.sin
-    return [2 * sin(h * math.pi * (contact_ratio - 1)) / (h * math.pi * contact_ratio)
-            for h in range(1, harmonics + 1)]
+def _wave(contact_ratio, harmonics: int) -> list:
+    """a_1..a_K of the rectangular-wave stiffness (floats or CasADi expressions)."""
+    return [a for a, _ in contact_ratio_harmonics(contact_ratio, harmonics)]
 
 
 def stiffness_harmonics(contact_ratio: float, harmonics: int) -> np.ndarray:
     """(K, 2) [cos, sin] pairs of the rectangular wave (a ModelParams mesh_stiffness entry)."""
     _check_contact_ratio("contact_ratio", contact_ratio)
-    a = rectangular_wave(float(contact_ratio), harmonics)
-    return np.column_stack([a, np.zeros(harmonics)])
+    return np.array(contact_ratio_harmonics(float(contact_ratio), harmonics), dtype=float)
 
 
 def _check_contact_ratio(name, v):
@@ -104,7 +94,7 @@ class DesignSpace:
         for i, dvec in self._linear:
             P = P + (ca.DM(dvec) if sym else dvec) * d[i]
         for i, entries in self._contact:
-            a = rectangular_wave(d[i], K)
+            a = _wave(d[i], K)
             for (k, h) in entries:
                 e = np.zeros(self.layout.size)
                 e[k] = 1.0
@@ -133,6 +123,6 @@ def design_from_baseline(layout, P0, name: str) -> float:
         lo, hi = 1.5, 1.999999
         for _ in range(80):
             mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if rectangular_wave(mid, 1)[0] > a1 else (lo, mid)
+            lo, hi = (mid, hi) if _wave(mid, 1)[0] > a1 else (lo, mid)
         return 0.5 * (lo + hi)
     return layout.value(name, P0)

@@ -16,6 +16,9 @@ flips the sign of the odd harmonics, and would give a_1 < 0.
 """
 from __future__ import annotations
 
+import math
+
+import casadi as ca
 import numpy as np
 
 from gearhbm.errors import ConfigError
@@ -23,14 +26,17 @@ from gearhbm.errors import ConfigError
 DEFAULT_SINGLE_PAIR_RATIO = 0.5
 
 
-def contact_ratio_harmonics(contact_ratio: float, harmonics: int = 1,
+def contact_ratio_harmonics(contact_ratio, harmonics: int = 1,
                             single_pair_ratio: float = DEFAULT_SINGLE_PAIR_RATIO,
-                            field: str = "mesh_stiffness") -> list[list[float]]:
+                            field: str = "mesh_stiffness") -> list[list]:
     """[[a_h, 0.0] for h = 1..harmonics] of the mean-normalized rectangular stiffness wave.
+
+    The one implementation of the rectangular-wave stiffness: study files (``contact_ratio``
+    keys) and design variables (``contact_ratio1``, differentiated by the NLP) both use it.
 
     Parameters
     ----------
-    contact_ratio : float
+    contact_ratio : float, or a CasADi MX/SX symbol (then a_h are expressions, not range-checked)
         Involute contact ratio eps, 1 < eps < 2.
     harmonics : int
         K, the number of harmonics returned (>= 1).
@@ -39,15 +45,21 @@ def contact_ratio_harmonics(contact_ratio: float, harmonics: int = 1,
     field : str
         Prefix of the field names in error messages (the study-file key).
     """
-    eps = _check(f"{field}.contact_ratio", contact_ratio, 1.0, 2.0)
+    symbolic = isinstance(contact_ratio, (ca.MX, ca.SX))
+    eps = contact_ratio if symbolic else _check(f"{field}.contact_ratio", contact_ratio, 1.0, 2.0)
     r = _check(f"{field}.single_pair_ratio", single_pair_ratio, 0.0, 1.0, hi_ok=True)
     if not isinstance(harmonics, (int, np.integer)) or isinstance(harmonics, bool) or harmonics < 1:
         raise ConfigError(f"{field}.harmonics", harmonics, "an integer >= 1")
-    d = eps - 1.0                                 # double-pair fraction of the cycle
-    mean = d + (1.0 - d) * r
-    h = np.arange(1, int(harmonics) + 1)
-    a = 2.0 * (1.0 - r) * np.sin(np.pi * h * d) / (np.pi * h * mean)
-    return [[float(x), 0.0] for x in a]
+    sin = ca.sin if symbolic else math.sin
+    if r == 0.5:
+        # The general formula at r = 1/2, simplified (mean = eps / 2): the same doubles, and the
+        # expression graph the design NLP has always differentiated.
+        a = [2 * sin(h * math.pi * (eps - 1)) / (h * math.pi * eps) for h in range(1, int(harmonics) + 1)]
+    else:
+        d = eps - 1.0                                 # double-pair fraction of the cycle
+        mean = d + (1.0 - d) * r
+        a = [2.0 * (1.0 - r) * sin(math.pi * h * d) / (math.pi * h * mean) for h in range(1, int(harmonics) + 1)]
+    return [[x if symbolic else float(x), 0.0] for x in a]
 
 
 def _check(name, v, lo, hi, hi_ok=False) -> float:
