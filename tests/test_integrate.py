@@ -5,6 +5,7 @@ import pytest
 import gearhbm
 from gearhbm import ConfigError, ConvergenceError, ModelParams
 from gearhbm import caches
+from gearhbm.errors import ArgumentError
 from gearhbm.numerics import integrate as ni
 from gearhbm.model.clearance import dead_zone_np
 from gearhbm.numerics.integrate import IntegrationOptions, simulate, steady_state, sweep
@@ -104,6 +105,23 @@ def test_divergence_raises_convergence_error():
                                      backlash=[1.0]))
     with pytest.raises(ConvergenceError, match="Lambda = 1"):
         steady_state(bad, 1.0, [1.2, 0.0], IntegrationOptions(max_steps=2000))
+
+
+def test_sweep_failure_policy():
+    # One failure policy: "record" (default) keeps the points before the failure, "raise" raises.
+    from gearhbm.results.status import Status
+    bad = GearTrainModel(ModelParams(stiffness=[[1.0]], damping=[[-2.0]], force=[0.1], backlash=[1.0]))
+    opts = IntegrationOptions(max_steps=2000)
+    res = sweep(bad, [1.0, 1.1], y0=[1.2, 0.0], options=opts)
+    assert res.meta["status"] is Status.FAILED and res.meta["status"] == "failed"
+    assert not Status(res.meta["status"]).success and "Lambda = 1" in res.meta["message"]
+    assert len(res.Lambda) == 0
+    with pytest.raises(ConvergenceError, match="Lambda = 1"):
+        sweep(bad, [1.0, 1.1], y0=[1.2, 0.0], options=opts, on_failure="raise")
+    with pytest.raises(ArgumentError, match="^on_failure"):
+        sweep(bad, [1.0], on_failure="ignore")
+    ok = steady_state(forced_linear_oscillator(), 0.5, options=IntegrationOptions(transient_periods=5))
+    assert ok["status"] is Status.COMPLETED and ok["success"] and ok["message"] == ""
 
 
 # --- steady states --------------------------------------------------------------------------------
@@ -206,12 +224,15 @@ def test_bad_option_names_field(field, value):
 def test_bad_call_arguments(paper):
     with pytest.raises(ConfigError, match="ni.nope"):
         IntegrationOptions.from_dict({"nope": 1})
-    with pytest.raises(ConfigError, match="ni.direction"):
+    # Call arguments are named as they are in the call (ArgumentError, not a study-file error).
+    with pytest.raises(ArgumentError, match="^direction"):
         sweep(paper, [0.5], "sideways")
-    with pytest.raises(ConfigError, match="ni.y0"):
+    with pytest.raises(ArgumentError, match="^y0"):
         steady_state(paper, 0.5, [1.0, 1.0])
-    with pytest.raises(ConfigError, match="ni.Lambda"):
+    with pytest.raises(ArgumentError, match="^Lambda"):
         simulate(paper, -1.0, None, 2)
+    with pytest.raises(ArgumentError, match="^Lambdas"):
+        sweep(paper, [], "up")
 
 
 def test_default_tolerances_give_rms_to_1e5(paper):

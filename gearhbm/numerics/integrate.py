@@ -35,9 +35,10 @@ import numpy as np
 
 from gearhbm import caches, fourier
 from gearhbm.validation import is_int as _is_int
-from gearhbm.errors import ConfigError, ConvergenceError
+from gearhbm.errors import ArgumentError, ConfigError, ConvergenceError
 from gearhbm.numerics.periods import detect_period
 from gearhbm.results.records import SweepResult, contact_regime
+from gearhbm.results.status import Status, check_on_failure
 
 __all__ = ["IntegrationOptions", "simulate", "steady_state", "sweep", "clear_cache"]
 
@@ -144,7 +145,7 @@ def _options(options) -> IntegrationOptions:
         return options
     if isinstance(options, dict):
         return IntegrationOptions.from_dict(options)
-    raise ConfigError("ni", options, "an IntegrationOptions, a dict of options or None")
+    raise ArgumentError("options", options, "an IntegrationOptions, a dict of options or None")
 
 
 # --- the cached CVODES integrators ----------------------------------------------------------------
@@ -214,13 +215,13 @@ def _run(model, Pv, y0, n_periods, per_period, opts, Lambda) -> np.ndarray:
 
 def _check_inputs(model, Lambda, y0):
     if not (_is_num(Lambda) and Lambda > 0):
-        raise ConfigError("ni.Lambda", Lambda, "a finite mesh frequency > 0")
+        raise ArgumentError("Lambda", Lambda, "a finite mesh frequency > 0")
     n = 2 * model.n_mesh
     if y0 is None:
         return np.concatenate([model.params.static_deflection(), np.zeros(model.n_mesh)])
     y = np.asarray(y0, dtype=float).ravel()
     if y.shape != (n,) or not np.all(np.isfinite(y)):
-        raise ConfigError("ni.y0", y0, f"{n} finite numbers [p_1..p_L, p_1'..p_L']")
+        raise ArgumentError("y0", y0, f"{n} finite numbers [p_1..p_L, p_1'..p_L']")
     return y
 
 
@@ -252,9 +253,9 @@ def simulate(model, Lambda: float, y0=None, periods: int = 10, samples_per_perio
     opts = _options(options)
     y = _check_inputs(model, Lambda, y0)
     if not (_is_int(periods) and periods >= 1):
-        raise ConfigError("ni.periods", periods, "an integer >= 1")
+        raise ArgumentError("periods", periods, "an integer >= 1")
     if not (_is_int(samples_per_period) and samples_per_period >= 1):
-        raise ConfigError("ni.samples_per_period", samples_per_period, "an integer >= 1")
+        raise ArgumentError("samples_per_period", samples_per_period, "an integer >= 1")
     T = model.excitation_period(Lambda)
     X = _run(model, model.P(Lambda), y, periods, samples_per_period, opts, Lambda)
     t = T * np.arange(periods * samples_per_period + 1) / samples_per_period
@@ -290,7 +291,9 @@ def steady_state(model, Lambda: float, y0=None, options: IntegrationOptions | No
         samples after the transient; ``window_periods``; ``t`` (window_periods * Q,) and
         ``samples`` (window_periods * Q, 2L) the recorded window (t from its start);
         ``final_state`` (2L,) the state at the end of the window, one whole number of periods
-        after the last map sample (use it to start the next frequency).
+        after the last map sample (use it to start the next frequency); ``status``
+        (``Status.COMPLETED``), ``success`` and ``message`` as on every result (an integrator
+        failure raises ConvergenceError).
     """
     opts = _options(options)
     y = _check_inputs(model, Lambda, y0)
@@ -330,11 +333,14 @@ def steady_state(model, Lambda: float, y0=None, options: IntegrationOptions | No
         "t": T * np.arange(M * Q) / Q,
         "samples": samples,
         "final_state": final,
+        "status": Status.COMPLETED,      # a failed integration raises ConvergenceError instead
+        "success": True,
+        "message": "",
     }
 
 
 def sweep(model, Lambdas, direction: str = "up", y0=None, options: IntegrationOptions | None = None,
-          progress=None) -> SweepResult:
+          progress=None, on_failure: str = "record") -> SweepResult:
     """Frequency sweep by numerical integration, each frequency started from the last state.
 
     Parameters
@@ -348,29 +354,35 @@ def sweep(model, Lambdas, direction: str = "up", y0=None, options: IntegrationOp
     options : IntegrationOptions or dict, optional
     progress : callable, optional
         ``progress(i, n, Lambda)`` after every finished point, i = 1..n the number done.
+    on_failure : {"record", "raise"}
+        When the integrator fails at a point: "record" (default) returns the points before it
+        with status FAILED; "raise" raises the ConvergenceError.
 
     Returns
     -------
     SweepResult
-        Rows in sweep order. ``meta["status"]`` is ``"completed"``; ``"interrupted"`` when a
-        KeyboardInterrupt arrived (the finished points are returned, not lost); or ``"failed"``
-        when the integrator failed at a point (``meta["message"]`` says why; the points before
-        it are returned). ``meta["options"]`` holds the options used.
+        Rows in sweep order. ``meta["status"]`` is a :class:`~gearhbm.results.status.Status`
+        (written as its plain string): COMPLETED; INTERRUPTED when a KeyboardInterrupt arrived
+        (the finished points are returned, not lost); or FAILED when the integrator failed at
+        a point (``meta["message"]`` says why; the points before it are returned);
+        ``Status(meta["status"]).success`` tells a complete sweep. ``meta["options"]`` holds the
+        options used.
     """
     opts = _options(options)
+    check_on_failure(on_failure)
     if direction not in ("up", "down"):
-        raise ConfigError("ni.direction", direction, "'up' or 'down'")
+        raise ArgumentError("direction", direction, "'up' or 'down'")
     lam = np.atleast_1d(np.asarray(Lambdas, dtype=float)).ravel()
     if lam.size == 0 or not np.all(np.isfinite(lam)) or np.any(lam <= 0):
-        raise ConfigError("ni.Lambda", Lambdas, "a non-empty list of finite frequencies > 0")
+        raise ArgumentError("Lambdas", Lambdas, "a non-empty list of finite frequencies > 0")
     lam = np.sort(lam) if direction == "up" else np.sort(lam)[::-1]
     state = _check_inputs(model, float(lam[0]), y0)
     if progress is not None and not callable(progress):
-        raise ConfigError("ni.progress", progress, "a callable progress(i, n, Lambda) or None")
+        raise ArgumentError("progress", progress, "a callable progress(i, n, Lambda) or None")
 
     L, n = model.n_mesh, lam.size
     rows = []
-    status, message = "completed", ""
+    status, message = Status.COMPLETED, ""
     t_start = time.perf_counter()
     try:
         for i, Lam in enumerate(lam):
@@ -380,9 +392,11 @@ def sweep(model, Lambdas, direction: str = "up", y0=None, options: IntegrationOp
             if progress is not None:
                 progress(i + 1, n, float(Lam))
     except KeyboardInterrupt:
-        status, message = "interrupted", f"interrupted by the user after {len(rows)} of {n} points"
+        status, message = Status.INTERRUPTED, f"interrupted by the user after {len(rows)} of {n} points"
     except ConvergenceError as e:
-        status, message = "failed", str(e)
+        if on_failure == "raise":
+            raise
+        status, message = Status.FAILED, str(e)
 
     k = len(rows)
     H = opts.harmonics
