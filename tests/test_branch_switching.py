@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from gearhbm import ConfigError, GearTrainModel, ModelParams
+from gearhbm import GearTrainModel, ModelParams
+from gearhbm.errors import ArgumentError
 from gearhbm.numerics import branch_switching as bs
 from gearhbm.numerics import subharmonic as sh
 from gearhbm.numerics.continuation import ContinuationOptions, continuation
@@ -168,12 +169,12 @@ def test_branch_point_switch_finds_the_same_branch(mathieu, upper_branch):
 
 
 def test_errors(mathieu):
-    with pytest.raises(ConfigError, match="hbm.time_points"):
+    with pytest.raises(ArgumentError, match="^time_points"):
         bs.locate_doubling(mathieu, X1, 2.0, harmonics=4, time_points=63)
     hb = HarmonicBalance(mathieu, 4, 64)
-    with pytest.raises(ConfigError, match="branch_switching.bounds"):
+    with pytest.raises(ArgumentError, match="^bounds"):
         bs.continue_along(hb, sh.resize(X1, 1, 4), 2.0, np.ones(hb.n), (2.1, 2.3))
-    with pytest.raises(ConfigError, match="branch_switching.point"):
+    with pytest.raises(ArgumentError, match="^point"):
         from gearhbm.results.records import SpecialPoint
         bs.switch_at_period_doubling(mathieu, SpecialPoint("fold", 0, 2.0, X1, np.zeros(1)),
                                      harmonics=4, time_points=64, bounds=(1.9, 2.1))
@@ -189,7 +190,7 @@ def test_subharmonic_branches_and_overlay(mathieu, period1):
     from gearhbm.plotting.branches import figure_bytes
     fig = figure_subharmonic(period1, brs, ys=("p1_rms",), xlim=(1.7, 2.3))
     assert figure_bytes(fig, "png", 50)[:4] == b"\x89PNG"
-    with pytest.raises(ConfigError, match="subharmonic.depth"):
+    with pytest.raises(ArgumentError, match="^depth"):
         bs.subharmonic_branches(mathieu, period1, depth=0)
 
 

@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 import gearhbm
-from gearhbm import ConfigError, GearTrainModel
+from gearhbm import GearTrainModel
+from gearhbm.errors import ArgumentError
 from gearhbm.numerics import branch_switching as bs
 from gearhbm import fourier
 from gearhbm.numerics import subharmonic as sh
@@ -49,15 +50,15 @@ def test_mask_and_quantities():
 
 
 def test_errors():
-    with pytest.raises(ConfigError, match="subharmonic.factor"):
+    with pytest.raises(ArgumentError, match="^factor"):
         sh.embed(np.zeros(3), 1, 0)
-    with pytest.raises(ConfigError, match="subharmonic.x"):
+    with pytest.raises(ArgumentError, match="^x = "):
         sh.embed(np.zeros(4), 1, 2)
-    with pytest.raises(ConfigError, match="subharmonic.base"):
+    with pytest.raises(ArgumentError, match="^base"):
         sh.subharmonic_mask(3, 1, 3, base=2)
-    with pytest.raises(ConfigError, match="ni.period"):
+    with pytest.raises(ArgumentError, match="^ss = 0"):
         sh.coefficients_from_steady_state({"period": 0, "Lambda": 1.8}, 2, 6, 2)
-    with pytest.raises(ConfigError, match="hbm.period_multiple"):
+    with pytest.raises(ArgumentError, match="^period_multiple"):
         sh.coefficients_from_steady_state({"period": 2, "Lambda": 1.9}, 2, 6, 3)
 
 

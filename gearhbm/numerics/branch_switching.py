@@ -21,7 +21,7 @@ import numpy as np
 
 from gearhbm import fourier
 from gearhbm.numerics import subharmonic as sh
-from gearhbm.errors import ConfigError, ContinuationError, ConvergenceError
+from gearhbm.errors import ArgumentError, ContinuationError, ConvergenceError
 from gearhbm.numerics.hbm import HarmonicBalance
 from gearhbm.numerics.roots import bracketed_root
 from gearhbm.results.records import Branch, SpecialPoint
@@ -32,8 +32,8 @@ def _path(model, parameter: str, P0=None, Lambda: float | None = None):
     """P(lam) for continuation in `parameter` (as continuation() builds it)."""
     if P0 is None:
         if parameter not in ("Lambda", "Omega") and Lambda is None:
-            raise ConfigError("branch_switching.Lambda", Lambda,
-                              f"a fixed mesh frequency > 0 when switching in {parameter!r}")
+            raise ArgumentError("Lambda", Lambda,
+                                f"a fixed mesh frequency > 0 when switching in {parameter!r}")
         P0 = model.P(Lambda if Lambda is not None else 1.0)
     base, d = model.layout.path(parameter, P0)
     return lambda lam: base + lam * d
@@ -91,8 +91,8 @@ def _doubling_hbs(model, m1: int, harmonics: int, time_points: int):
     With these sizes an embedded hb1 solution solves hb2 exactly (same samples, same orders).
     """
     if time_points % 2:
-        raise ConfigError("hbm.time_points", time_points, "an even number (the period-m solution is "
-                          "sampled on half of the doubled period)")
+        raise ArgumentError("time_points", time_points, "an even number (the period-m solution is "
+                            "sampled on half of the doubled period)")
     hb2 = HarmonicBalance(model, harmonics, time_points, period_multiple=2 * m1)
     hb1 = HarmonicBalance(model, harmonics // 2, time_points // 2, period_multiple=m1)
     return hb1, hb2
@@ -263,9 +263,9 @@ def _range(param: float, bounds) -> tuple[float, float]:
     """
     lo, hi = (float(b) for b in bounds)
     if not lo < hi:
-        raise ConfigError("branch_switching.bounds", bounds, "(lo, hi) with lo < hi")
+        raise ArgumentError("bounds", bounds, "(lo, hi) with lo < hi")
     if not lo <= param <= hi:
-        raise ConfigError("branch_switching.bounds", bounds, f"a range that contains the switching point {param:.6g}")
+        raise ArgumentError("bounds", bounds, f"a range that contains the switching point {param:.6g}")
     return param, (hi if hi - param >= param - lo else lo)
 
 
@@ -280,7 +280,7 @@ def continue_along(hb, x0, param, direction, bounds, *, parameter="Lambda", both
     if d.size == hb.n:
         d = np.concatenate([d, [0.0]])
     if d.size != hb.n + 1 or not np.linalg.norm(d) > 0:
-        raise ConfigError("branch_switching.direction", d.size, f"a nonzero vector of length {hb.n} or {hb.n + 1}")
+        raise ArgumentError("direction", d.size, f"a nonzero vector of length {hb.n} or {hb.n + 1}")
     start, stop = _range(param, bounds)
     kw = dict(options=options, stability=stability, P0=P0, Lambda=Lambda, x0=x0, progress=progress)
     plus = continuation(hb, parameter, start, stop, tangent=d, **kw)
@@ -326,7 +326,7 @@ def switch_at_period_doubling(model, point, *, harmonics: int, time_points: int,
     """
     if isinstance(point, SpecialPoint):
         if point.kind != "period_doubling":
-            raise ConfigError("branch_switching.point", point.kind, "a period_doubling special point")
+            raise ArgumentError("point", point.kind, "a period_doubling special point")
         param, x1 = point.param, point.x
     else:
         param, x1 = point
@@ -375,7 +375,7 @@ def branch_point_direction(hb, x, param, tangent=None, *, parameter="Lambda", P0
         tangent[-1] = 1.0
     a = N.T @ np.asarray(tangent, dtype=float)
     if not np.linalg.norm(a) > 0:
-        raise ConfigError("branch_switching.tangent", "orthogonal to the null space",
+        raise ArgumentError("tangent", "orthogonal to the null space",
                           "the followed branch's tangent at the branch point")
     d = N @ np.array([-a[1], a[0]])    # the null direction orthogonal to the tangent's projection
     return d / np.linalg.norm(d), np.array([s[-1], s[-2]]) if len(s) >= 2 else s
@@ -385,7 +385,7 @@ def switch_at_branch_point(hb, branch: Branch, point: SpecialPoint, *, bounds, b
                            options=None, stability=None, P0=None, Lambda=None, progress=None) -> Branch:
     """The branch crossing `branch` at its branch point `point` (same HB basis)."""
     if point.kind != "branch_point":
-        raise ConfigError("branch_switching.point", point.kind, "a branch_point special point")
+        raise ArgumentError("point", point.kind, "a branch_point special point")
     i = min(max(point.index, 0), len(branch) - 2)
     y = np.column_stack([branch.x, branch.param])
     t = y[i + 1] - y[i]
@@ -437,7 +437,7 @@ def subharmonic_branches(model, period1_branch: Branch, *, harmonics: int = 18, 
     """
     from gearhbm.numerics.floquet import FloquetOptions
     if isinstance(depth, bool) or not isinstance(depth, (int, np.integer)) or not 1 <= depth <= 6:
-        raise ConfigError("subharmonic.depth", depth, "an integer in [1, 6]")
+        raise ArgumentError("depth", depth, "an integer in [1, 6]")
     stability = FloquetOptions() if stability is None else stability
     if bounds is None:
         bounds = (float(np.min(period1_branch.param)), float(np.max(period1_branch.param)))

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from gearhbm import fourier
-from gearhbm.errors import ConfigError, ConvergenceError
+from gearhbm.errors import ArgumentError, ConvergenceError
 from gearhbm.results.period_m import (  # noqa: F401  (the period-m API: basis changes, response quantities)
     embed, restrict, resize, order_slots, subharmonic_mask, subharmonic_norm,
     amplitudes, excitation_amplitudes, subharmonic_amplitudes, period_rms, mean, branch_table)
@@ -39,11 +39,11 @@ def coefficients_from_steady_state(ss: dict, n_mesh: int, harmonics: int, period
     """
     m_ni = int(ss["period"])
     if m_ni < 1:
-        raise ConfigError("ni.period", m_ni, "a periodic steady state (period >= 1); NI found none "
-                          f"<= max_period at Lambda = {ss['Lambda']:.6g}")
+        raise ArgumentError("ss", m_ni, "a periodic steady state (period >= 1); NI found none "
+                            f"<= max_period at Lambda = {ss['Lambda']:.6g}")
     if period_multiple % m_ni:
-        raise ConfigError("hbm.period_multiple", period_multiple,
-                          f"a multiple of the NI period {m_ni} at Lambda = {ss['Lambda']:.6g}")
+        raise ArgumentError("period_multiple", period_multiple,
+                            f"a multiple of the NI period {m_ni} at Lambda = {ss['Lambda']:.6g}")
     M = int(ss["window_periods"])
     samples = np.asarray(ss["samples"])[:, :n_mesh].T              # (L, M Q), exactly M periods
     R_ni = harmonics * M // period_multiple

@@ -11,12 +11,12 @@ from __future__ import annotations
 import numpy as np
 
 from gearhbm import fourier
-from gearhbm.errors import ConfigError
+from gearhbm.errors import ArgumentError
 
 
 def _check_factor(factor) -> int:
     if isinstance(factor, bool) or not isinstance(factor, (int, np.integer)) or factor < 1:
-        raise ConfigError("subharmonic.factor", factor, "an integer >= 1 (ratio of period multiples)")
+        raise ArgumentError("factor", factor, "an integer >= 1 (ratio of period multiples)")
     return int(factor)
 
 
@@ -24,7 +24,7 @@ def _blocks(x, n_mesh: int) -> np.ndarray:
     c = np.asarray(x, dtype=float)
     if c.ndim == 1:
         if c.size % n_mesh or (c.size // n_mesh) % 2 == 0:
-            raise ConfigError("subharmonic.x", c.size, f"n_mesh ({n_mesh}) blocks of 2R+1 coefficients")
+            raise ArgumentError("x", c.size, f"n_mesh ({n_mesh}) blocks of 2R+1 coefficients")
         c = c.reshape(n_mesh, -1)
     return c
 
@@ -83,7 +83,7 @@ def subharmonic_mask(R: int, n_mesh: int, m: int, base: int = 1) -> np.ndarray:
     doubling from period m / 2 adds (the odd orders for m = 2).
     """
     if m % base:
-        raise ConfigError("subharmonic.base", base, f"a divisor of the period multiple {m}")
+        raise ArgumentError("base", base, f"a divisor of the period multiple {m}")
     step = m // base
     k = fourier.harmonic_orders(R)
     return np.tile(k % step != 0, n_mesh)
