@@ -13,7 +13,8 @@ error with a 2e-3 error in M), which is why the tests also compare with cvodes a
 differences of the flow map.
 
 Two integrators, both built once per model shape with x and P as symbolic inputs (a change of
-Lambda or of any other parameter never rebuilds anything), cached at module level:
+Lambda or of any other parameter never rebuilds anything), kept in the "floquet" cache of
+``gearhbm.caches`` (built by :mod:`gearhbm.numerics.monodromy`):
 
 ``rk4`` (default)
     fixed-step classical RK4 on the 2L x 2L matrix ODE. All stage times are fixed fractions of
@@ -69,7 +70,7 @@ class Floquet:
     """Floquet multipliers of harmonic-balance solutions of one model shape.
 
     The CasADi function is built once per (shape, R, m, numerical options) and shared by every
-    instance (module cache); x and P are its inputs, so Lambda and all other parameters can
+    instance (the "floquet" cache); x and P are its inputs, so Lambda and all other parameters can
     change from call to call. An instance keeps preallocated call buffers, so it is not
     thread-safe; use one instance per thread.
 
@@ -116,7 +117,7 @@ class Floquet:
         self._c_diag = np.array([int(s["C"][i][i]) for i in range(self.n_mesh)])
 
     def _level_function(self, level: int) -> ca.Function:
-        """The RK4 function with steps * 2**level steps per mesh cycle (module cache)."""
+        """The RK4 function with steps * 2**level steps per mesh cycle (shared cache)."""
         if level == 0:
             return self.function
         opts = replace(self.options, steps=self.options.steps * 2**level)
