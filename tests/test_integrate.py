@@ -4,6 +4,8 @@ import pytest
 
 import gearhbm
 from gearhbm import ConfigError, ConvergenceError, ModelParams
+from gearhbm import caches
+from gearhbm.errors import ArgumentError
 from gearhbm.numerics import integrate as ni
 from gearhbm.model.clearance import dead_zone_np
 from gearhbm.numerics.integrate import IntegrationOptions, simulate, steady_state, sweep
@@ -74,11 +76,27 @@ def test_simulate_grid_and_initial_state(paper):
 
 
 def test_integrator_built_once_per_shape(paper):
-    ni.clear_cache()
+    caches.clear("integrate")
+    assert caches.sizes()["integrate"] == 0
     steady_state(paper, 0.6, options=IntegrationOptions(transient_periods=5))
-    n = len(ni._CACHE)
+    n = caches.sizes()["integrate"]
+    assert n > 0
     steady_state(paper, 0.9, options=IntegrationOptions(transient_periods=5))
-    assert len(ni._CACHE) == n        # a new Lambda reuses the compiled integrators
+    assert caches.sizes()["integrate"] == n        # a new Lambda reuses the compiled integrators
+    ni.clear_cache()
+    assert caches.sizes()["integrate"] == 0
+
+
+def test_one_period_detector_for_steady_states_and_maps():
+    # steady_state's period and residuals come from the same detector as the Poincare sweeps.
+    from gearhbm.numerics.periods import detect_period, period_residuals
+    cycle = np.array([[0.0, 1.0], [1.0, 0.0], [2.0, -1.0]])
+    x = np.tile(cycle, (8, 1)) + 1e-9 * np.arange(24)[:, None]
+    m, res = detect_period(x, 4, 1e-6, 2.0, residuals=True)
+    assert m == 3 and res.shape == (4,) and res[2] < 1e-6 < res[0]
+    np.testing.assert_array_equal(res, period_residuals(x, 4, 2.0))
+    assert detect_period(x, 2, 1e-6, 2.0) == 0
+    assert detect_period(x, 4, 1e-6) == 3        # scale: the largest |x| on the map
 
 
 def test_divergence_raises_convergence_error():
@@ -87,6 +105,23 @@ def test_divergence_raises_convergence_error():
                                      backlash=[1.0]))
     with pytest.raises(ConvergenceError, match="Lambda = 1"):
         steady_state(bad, 1.0, [1.2, 0.0], IntegrationOptions(max_steps=2000))
+
+
+def test_sweep_failure_policy():
+    # One failure policy: "record" (default) keeps the points before the failure, "raise" raises.
+    from gearhbm.results.status import Status
+    bad = GearTrainModel(ModelParams(stiffness=[[1.0]], damping=[[-2.0]], force=[0.1], backlash=[1.0]))
+    opts = IntegrationOptions(max_steps=2000)
+    res = sweep(bad, [1.0, 1.1], y0=[1.2, 0.0], options=opts)
+    assert res.meta["status"] is Status.FAILED and res.meta["status"] == "failed"
+    assert not Status(res.meta["status"]).success and "Lambda = 1" in res.meta["message"]
+    assert len(res.Lambda) == 0
+    with pytest.raises(ConvergenceError, match="Lambda = 1"):
+        sweep(bad, [1.0, 1.1], y0=[1.2, 0.0], options=opts, on_failure="raise")
+    with pytest.raises(ArgumentError, match="^on_failure"):
+        sweep(bad, [1.0], on_failure="ignore")
+    ok = steady_state(forced_linear_oscillator(), 0.5, options=IntegrationOptions(transient_periods=5))
+    assert ok["status"] is Status.COMPLETED and ok["success"] and ok["message"] == ""
 
 
 # --- steady states --------------------------------------------------------------------------------
@@ -189,12 +224,15 @@ def test_bad_option_names_field(field, value):
 def test_bad_call_arguments(paper):
     with pytest.raises(ConfigError, match="ni.nope"):
         IntegrationOptions.from_dict({"nope": 1})
-    with pytest.raises(ConfigError, match="ni.direction"):
+    # Call arguments are named as they are in the call (ArgumentError, not a study-file error).
+    with pytest.raises(ArgumentError, match="^direction"):
         sweep(paper, [0.5], "sideways")
-    with pytest.raises(ConfigError, match="ni.y0"):
+    with pytest.raises(ArgumentError, match="^y0"):
         steady_state(paper, 0.5, [1.0, 1.0])
-    with pytest.raises(ConfigError, match="ni.Lambda"):
+    with pytest.raises(ArgumentError, match="^Lambda"):
         simulate(paper, -1.0, None, 2)
+    with pytest.raises(ArgumentError, match="^Lambdas"):
+        sweep(paper, [], "up")
 
 
 def test_default_tolerances_give_rms_to_1e5(paper):
