@@ -259,14 +259,10 @@ def test_continuation_in_another_parameter():
 
 
 def test_every_key_is_documented():
-    import dataclasses
     from gearhbm.study import config as c
     doc = (REPO / "docs" / "study_file.md").read_text()
     keys = {"study": c.StudySection.KEYS, "model": c.DIMENSIONLESS_KEYS + c.ModelSection.PRESET_KEYS,
-            "gears": c.GEAR_KEYS, "hbm": tuple(f.name for f in dataclasses.fields(c.HbmSection)),
-            "continuation": c.ContinuationSection.OWN_KEYS + tuple(c._option_fields("continuation")),
-            "stability": ("enabled",) + tuple(c._option_fields("stability")),
-            "ni": c.NiSection.OWN_KEYS + tuple(c._option_fields("ni")),
-            "figures": ("enabled", "kinds", "format", "dpi", "names", "ni_markers")}
+            "gears": c.GEAR_KEYS, "hbm": c.HbmSection.KEYS, "continuation": c.ContinuationSection.ALL_KEYS,
+            "stability": c.StabilitySection.ALL_KEYS, "ni": c.NiSection.ALL_KEYS, "figures": c.FiguresSection.KEYS}
     missing = [f"{s}.{k}" for s, ks in keys.items() for k in ks if f"`{k}`" not in doc]
     assert not missing, f"keys missing from docs/study_file.md: {missing}"

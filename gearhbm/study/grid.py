@@ -14,10 +14,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gearhbm.validation import is_number as _is_number
+from gearhbm.validation import check_keys, integer, is_number, number
 from gearhbm.errors import ConfigError
+from gearhbm.study.schema import Key
 
-CASE_KEYS = ("name", "label")
+CASE_FIELDS = (
+    Key("name", "string", None, "1-64 characters `A-Z a-z 0-9 _ . + = -`, unique; the results folder is "
+        "`results/case_<name>/`", default_doc="`case<i>`"),
+    Key("label", "string", None, "legend label in the overlaid figures", default_doc="the name"))
+CASE_KEYS = tuple(k.name for k in CASE_FIELDS)
+# Sections a case may change (a deep patch of the base study); figures and [study] are shared.
+CASE_SECTIONS = ("model", "gears", "hbm", "continuation", "stability", "ni")
 _NAME = re.compile(r"^[A-Za-z0-9_.+=-]{1,64}$")
 
 # --- the case list ---------------------------------------------------------------------------------
@@ -57,8 +64,7 @@ def _merge(base: dict, patch: dict) -> dict:
 
 
 def _check_patch(where: str, patch: dict) -> None:
-    from gearhbm.study.config import CASE_SECTIONS, _check_keys
-    _check_keys(where, patch, CASE_KEYS + CASE_SECTIONS)
+    check_keys(where, patch, CASE_KEYS + CASE_SECTIONS)
     for k, v in patch.items():
         if k in CASE_SECTIONS and not isinstance(v, dict) and not (k == "ni" and v is False):
             raise ConfigError(f"{where}.{k}", v, "a table of keys to change" +
@@ -67,7 +73,12 @@ def _check_patch(where: str, patch: dict) -> None:
 
 RANGE_KEYS = ("start", "stop", "num", "step")
 RANDOM_KINDS = ("uniform", "normal")
-GRID_OPTIONS = ("samples", "seed")        # top-level [grid] keys: random sampling, not axes
+# Top-level [grid] keys: random sampling, not axes.
+GRID_FIELDS = (
+    Key("samples", "integer", None, "N joint random draws of the random axes (required with a random axis, "
+        "not allowed without one)", ge=1, le=100_000, default_doc="none"),
+    Key("seed", "integer", 0, "seed of numpy's PCG64 generator for the draws", ge=0))
+GRID_OPTIONS = tuple(k.name for k in GRID_FIELDS)
 MAX_CASES = 100_000
 
 
@@ -77,7 +88,7 @@ def _clean_number(v):
 
 
 def _is_range(v) -> bool:
-    return isinstance(v, dict) and bool(v) and set(v) <= set(RANGE_KEYS) and all(map(_is_number, v.values()))
+    return isinstance(v, dict) and bool(v) and set(v) <= set(RANGE_KEYS) and all(map(is_number, v.values()))
 
 
 def _is_random(v) -> bool:
@@ -86,17 +97,16 @@ def _is_random(v) -> bool:
 
 def _range_values(where: str, spec: dict) -> list:
     """{start, stop, num} (both ends, evenly spaced) or {start, stop, step} as a list of values."""
-    from gearhbm.study.config import _integer, _number
     if "start" not in spec or "stop" not in spec or ("num" in spec) == ("step" in spec):
         raise ConfigError(where, spec, "a range {start, stop, num} or {start, stop, step} (exactly one of num, step)")
-    a, b = _number(f"{where}.start", spec["start"]), _number(f"{where}.stop", spec["stop"])
+    a, b = number(f"{where}.start", spec["start"]), number(f"{where}.stop", spec["stop"])
     if "num" in spec:
-        n = _integer(f"{where}.num", spec["num"], ge=1, le=MAX_CASES)
+        n = integer(f"{where}.num", spec["num"], ge=1, le=MAX_CASES)
         if n == 1 and a != b:
             raise ConfigError(f"{where}.num", n, ">= 2 when start != stop")
         vals = np.linspace(a, b, n) if n > 1 else np.array([a])
     else:
-        step = _number(f"{where}.step", spec["step"], gt=0)
+        step = number(f"{where}.step", spec["step"], gt=0)
         if b < a:
             raise ConfigError(f"{where}.stop", b, f">= start = {a:g}")
         n = int(np.floor((b - a) / step + 1e-9)) + 1
@@ -108,15 +118,14 @@ def _range_values(where: str, spec: dict) -> list:
 
 
 def _random_spec(where: str, spec: dict) -> tuple:
-    from gearhbm.study.config import _number
     kind, pair = next(iter(spec.items()))
-    if not (isinstance(pair, list) and len(pair) == 2 and all(map(_is_number, pair))):
+    if not (isinstance(pair, list) and len(pair) == 2 and all(map(is_number, pair))):
         raise ConfigError(f"{where}.{kind}", pair, "[low, high]" if kind == "uniform" else "[mean, std]")
     lo, hi = float(pair[0]), float(pair[1])
     if kind == "uniform" and not hi > lo:
         raise ConfigError(f"{where}.uniform", pair, "[low, high] with high > low")
     if kind == "normal":
-        _number(f"{where}.normal[1]", hi, ge=0)
+        number(f"{where}.normal[1]", hi, ge=0)
     return kind, lo, hi
 
 
@@ -148,7 +157,6 @@ def _grid_axes(grid: dict, prefix: str = "") -> list[tuple[str, object]]:
 
 def _samples(grid: dict, random_axes) -> list[dict]:
     """Joint random draws of the random axes: `samples` points from numpy's PCG64 with `seed`."""
-    from gearhbm.study.config import _integer
     if not random_axes:
         if "samples" in grid or "seed" in grid:
             raise ConfigError("grid.samples", grid.get("samples", grid.get("seed")),
@@ -156,8 +164,8 @@ def _samples(grid: dict, random_axes) -> list[dict]:
         return [{}]
     if "samples" not in grid:
         raise ConfigError("grid.samples", None, "an integer >= 1 (the number of random draws)")
-    n = _integer("grid.samples", grid["samples"], ge=1, le=MAX_CASES)
-    rng = np.random.default_rng(_integer("grid.seed", grid.get("seed", 0), ge=0))
+    n = integer("grid.samples", grid["samples"], ge=1, le=MAX_CASES)
+    rng = np.random.default_rng(integer("grid.seed", grid.get("seed", 0), ge=0))
     draws = {}
     for path, (kind, a, b) in random_axes:
         vals = rng.uniform(a, b, n) if kind == "uniform" else rng.normal(a, b, n)
@@ -201,9 +209,11 @@ def grid_patches(grid: dict) -> list[dict]:
     return out
 
 
-def build_cases(base: dict, specs, grid: dict) -> tuple:
-    """Validated Case records of [[cases]] then [grid] (ConfigError names the case and field)."""
-    from gearhbm.study.config import StudyConfig
+def build_cases(base: dict, specs, grid: dict, validate) -> tuple:
+    """Validated Case records of [[cases]] then [grid] (ConfigError names the case and field).
+
+    `validate` turns a study dict into its config (``StudyConfig.from_dict``).
+    """
     if not isinstance(specs, (list, tuple)) or not all(isinstance(c, dict) for c in specs):
         raise ConfigError("cases", specs, "a list of tables ([[cases]])")
     patches = [dict(c) for c in specs] + (grid_patches(grid) if grid else [])
@@ -228,7 +238,7 @@ def build_cases(base: dict, specs, grid: dict) -> tuple:
             raise ConfigError(f"{where}.gears", body["gears"], "absent when the base model is a preset "
                               "(change model.overrides instead)")
         try:
-            cfg = StudyConfig.from_dict(merged)
+            cfg = validate(merged)
         except ConfigError as err:
             raise ConfigError(f"cases[{name}].{err.field}", err.value, err.valid) from None
         cases.append(Case(name=name, label=label, patch=body, config=cfg))

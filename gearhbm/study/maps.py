@@ -6,49 +6,56 @@ Lambda (0: none, the parametric-resonance tongues; 2+: coexisting solutions, bet
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
-
+from gearhbm.validation import check_keys, number, string, table
 from gearhbm.errors import ConfigError
+from gearhbm.study.schema import Key, section
 
-MAP_KEYS = ("x", "y", "quantities", "chart", "chart_step", "design", "labels")
 DEFAULT_QUANTITIES = ("p1_peak_rms_stable", "p2_peak_rms_stable", "unstable_width")
+# The declaration (docs and JSON Schema); the axes are checked against the cases at load time.
+FIELDS = (
+    Key("x", "string", None, "a case axis (dotted key as in `[grid]`): with `y`, one heat map per quantity, "
+        "`figures/map_<quantity>.png` (one cell per case, colour bar, grey where a case failed)",
+        default_doc="none", valid_doc="a case axis"),
+    Key("y", "string", None, "the other heat-map axis", default_doc="none", valid_doc="a case axis"),
+    Key("quantities", "list", DEFAULT_QUANTITIES, "numeric summary columns to map",
+        valid_doc="summary columns", json={"type": "array", "items": {"type": "string"}, "minItems": 1}),
+    Key("chart", "string", None, "a case axis: the stability chart `figures/stability_chart.png`, the number of "
+        "stable period-1 solutions (none / one / two or more) over (Lambda, axis). Cases whose other axes are "
+        "not at the `design` values (or their first values) are left out", default_doc="none",
+        valid_doc="a case axis"),
+    Key("chart_step", "number", 0.005, "Lambda resolution of the chart", gt=0),
+    Key("design", "table", {}, '`{ "axis" = value }`: the design marked on every map (a star; a dotted line on '
+        "the chart)", json={"type": "object", "additionalProperties": {"type": "number"}}),
+    Key("labels", "table", {}, '`{ "axis" = "text" }`: axis labels (default: the symbol, e.g. kappa, and the key)',
+        json={"type": "object", "additionalProperties": {"type": "string"}}))
+MAP_KEYS = tuple(k.name for k in FIELDS)
 
 
-@dataclass(frozen=True)
+@section("maps", FIELDS)
 class MapsSection:
     """[maps]: which summary columns to map over which two axes, and the stability chart axis."""
 
-    x: str | None = None                 # a case axis (dotted path, e.g. "model.set.kappa")
-    y: str | None = None
-    quantities: tuple = DEFAULT_QUANTITIES
-    chart: str | None = None             # axis of the stability chart (Lambda on the other axis)
-    chart_step: float = 0.005            # Lambda resolution of the chart
-    design: dict = field(default_factory=dict)   # {axis: value}: the point marked on every map
-    labels: dict = field(default_factory=dict)   # {axis: axis label}
-
     @classmethod
     def from_dict(cls, d: dict, axes: list[str], numeric_columns) -> "MapsSection":
-        from gearhbm.study.config import _check_keys, _number, _string, _table
-        _check_keys("maps", d, MAP_KEYS)
+        check_keys("maps", d, MAP_KEYS)
         out = {}
         for k in ("x", "y", "chart"):
             if k in d:
-                out[k] = _string(f"maps.{k}", d[k], tuple(axes))
+                out[k] = string(f"maps.{k}", d[k], tuple(axes))
         if ("x" in out) != ("y" in out):
             raise ConfigError("maps.y" if "x" in out else "maps.x", None, "both x and y (the two heat-map axes)")
         if "quantities" in d:
             q = d["quantities"]
             if not isinstance(q, list) or not q:
                 raise ConfigError("maps.quantities", q, f"a non-empty list from {', '.join(numeric_columns)}")
-            out["quantities"] = tuple(_string("maps.quantities", v, tuple(numeric_columns)) for v in q)
+            out["quantities"] = tuple(string("maps.quantities", v, tuple(numeric_columns)) for v in q)
         if "chart_step" in d:
-            out["chart_step"] = _number("maps.chart_step", d["chart_step"], gt=0)
+            out["chart_step"] = number("maps.chart_step", d["chart_step"], gt=0)
         for k in ("design", "labels"):
-            t = _table(f"maps.{k}", d.get(k, {}))
+            t = table(f"maps.{k}", d.get(k, {}))
             for a, v in t.items():
-                _string(f"maps.{k} key", a, tuple(axes))
-                _number(f"maps.design.{a}", v) if k == "design" else _string(f"maps.labels.{a}", v)
+                string(f"maps.{k} key", a, tuple(axes))
+                number(f"maps.design.{a}", v) if k == "design" else string(f"maps.labels.{a}", v)
             out[k] = dict(t)
         return cls(**out)
 

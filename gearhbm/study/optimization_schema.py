@@ -1,41 +1,105 @@
 """Optimization study folders: ``study.toml`` with [design], [objective], [nlp] (and [grid]).
 
-    gearhbm optimize DIR [--force] [--quiet]
-
-The [model], [hbm], [continuation], [stability] and [ni] sections mean what they mean in a
-study (docs/study_file.md; config.py validates them); [continuation] is the range of the
-warm-start and verification branches and must contain the band. The optimization sections:
-
-    [design]
-    variables = [{ name = "phase", lower = 0.0, upper = 6.2832, initial = 0.0 }]  # any P name/alias,
-                                                 # or contact_ratio1 / contact_ratio2
-    starts = [[0.0], [3.1416]]                   # multistart designs (default: the initials)
-    [objective]
-    band = [0.5, 1.7]; measure = "peak"; response = "max"; weights = [1, 1]; limits = {}
-    [nlp]                                        # NlpOptions fields
-    [grid]                                       # optional reference: a grid over one variable
-    variable = "phase"; points = 72
-
-Outputs: results/designs_tried.csv (one row per start, written as it goes; a rerun skips starts
-recorded with the same config hash), results/response_before_after.csv, results/grid.csv,
-figures/before_after.png, figures/grid_objective.png, manifest.json.
+The [model], [hbm], [continuation], [stability] and [ni] sections mean what they mean in any
+study; [continuation] is the range of the warm-start and verification branches and must contain
+the band. The keys of the optimization sections are declared here (the reference in
+docs/study_file.md is generated from them); outputs are written by ``gearhbm.study.optimization``.
 """
 from __future__ import annotations
 
 import json
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
-from gearhbm.study.config import StudyConfig, _check_keys, _number, _integer, _string, _table, build_model
+from gearhbm.design.optimize import MEASURES, RESPONSES, DesignProblem, NlpOptions, Objective
 from gearhbm.design.space import CONTACT_RATIO, DesignSpace, DesignVariable, design_from_baseline
-from gearhbm.errors import ConfigError
+from gearhbm.errors import ArgumentError, ConfigError
 from gearhbm.io import sha256_text
-from gearhbm.design.optimize import DesignProblem, MEASURES, NlpOptions, Objective, RESPONSES
+from gearhbm.study.build import build_model
+from gearhbm.study.config import StudyConfig, read_toml, study_path
+from gearhbm.study.schema import Key, in_section, option_keys, parse_keys
+from gearhbm.validation import check_keys, integer, number, string, table
 
 OPT_SECTIONS = ("design", "objective", "nlp", "grid")
 TRIED = "results/designs_tried.csv"
+
+
+def _band(name, value, values):
+    if not (isinstance(value, list) and len(value) == 2):
+        raise ConfigError(name, value, "[Lambda_min, Lambda_max]")
+    return number(name, value[0], gt=0), number(name, value[1], gt=0)
+
+
+def _response(name, value, values):
+    response = string(name, value, RESPONSES)
+    if values["measure"] == "average" and response == "max":
+        raise ConfigError(name, response, "p1_rms, p2_rms or weighted with measure = 'average'")
+    return response
+
+
+def _weights(name, value, values):
+    if not isinstance(value, list):
+        raise ConfigError(name, value, "a list of weights >= 0, one per mesh")
+    return tuple(number(name, x, ge=0) for x in value)
+
+
+OBJECTIVE = (
+    Key("band", "list", doc="the Lambda band [Lambda_min, Lambda_max] the objective covers (inside the "
+        "`[continuation]` range)", required="[Lambda_min, Lambda_max]", parse=_band, valid_doc="0 < min < max",
+        json={"type": "array", "items": {"type": "number"}, "minItems": 2, "maxItems": 2}),
+    Key("measure", "string", "peak", "`peak`: the largest response in the band; `average`: its mean",
+        choices=MEASURES),
+    Key("response", "string", "max", "`p1_rms`, `p2_rms`, `max` (the larger of the two, not with `average`) "
+        "or `weighted` (by `weights`)", parse=_response, choices=RESPONSES),
+    Key("weights", "list", (1.0, 1.0), "weights >= 0 of the mesh responses, one per mesh", parse=_weights,
+        json={"type": "array", "items": {"type": "number", "minimum": 0}}),
+    Key("rms_harmonics", "integer", 3, "harmonics in the rms (3 = the paper's)", ge=1),
+    Key("limits", "table", {}, '`{ p2_rms = 0.2 }`: peak limits (> 0) on another response',
+        json={"type": "object", "additionalProperties": {"type": "number", "exclusiveMinimum": 0}}))
+
+VARIABLE = (
+    Key("name", "string", doc="a model parameter name or alias (as `continuation.parameter`), or "
+        "`contact_ratio1` / `contact_ratio2`", required="a string"),
+    Key("lower", "number", doc="lower bound (contact ratios: inside (1, 2))", required="a number"),
+    Key("upper", "number", doc="upper bound", required="a number", valid_doc="> `lower`"),
+    Key("initial", "number", None, "the first design", default_doc="the baseline model's value",
+        valid_doc="in [lower, upper]"))
+
+DESIGN = (
+    Key("variables", "list", doc="the design variables, a list of tables "
+        "`{ name, lower, upper[, initial] }`", required="a non-empty list of {name, lower, upper[, initial]}",
+        json={"type": "array", "minItems": 1, "items": {"$ref": "#/definitions/design_variable"}}),
+    Key("starts", "list", None, "multistart designs, one list of values per start (each is an NLP run)",
+        default_doc="the initials", json={"type": "array", "items": {"type": "array", "items": {"type": "number"}}}))
+
+GRID = (
+    Key("variable", "string", None, "the design variable the reference grid runs over",
+        default_doc="the first variable"),
+    Key("points", "integer", 72, "grid points over [lower, upper] (`results/grid.csv`, "
+        "`figures/grid_objective.png`)", ge=2, le=2000))
+
+NLP = option_keys(NlpOptions, {
+    "grid_points": "fixed frequencies in the band (guards between the peaks)",
+    "track_peaks": "track the response peaks as NLP variables",
+    "max_peaks": "tracked peaks per response",
+    "peak_window": "a tracked peak stays within this distance of its start",
+    "max_iter": "IPOPT iterations per NLP", "tol": "IPOPT tolerance",
+    "hessian": "IPOPT Hessian (`exact` or a limited-memory approximation)",
+    "print_level": "IPOPT output level",
+    "smoothing": "clearance smoothing eps of the NLP model (peak tracking needs a continuous J_x); the "
+                 "verification uses the exact model",
+    "trust_radius": "first trust region, fraction of each design range",
+    "x_radius": "HB coefficients move at most `trust_radius * x_radius`",
+    "max_outer": "trust-region NLPs per start",
+    "min_radius": "smallest trust region", "max_radius": "the trust region grows (x2 per accepted step) up to this",
+    "formulation": "`grid`: HB at `grid_points` frequencies plus tracked peaks; `peaks`: tracked peaks only "
+                   "(plus the two band ends)",
+    "peak_fraction": "`peaks`: track the peaks above this fraction of the largest",
+    "warm_ds_max": "`peaks`: largest step of the coarse warm-start continuation",
+    "warm_tol": "`peaks`: Newton tolerance of the warm-start continuation",
+    "verify_rounds": "`peaks`: verifications (with model corrections between them)",
+    "verify_tol": "`peaks`: accept when \\|verified - NLP\\| <= this * verified"})
 
 
 class OptimizationStudy:
@@ -44,9 +108,8 @@ class OptimizationStudy:
     def __init__(self, path: Path, data: dict):
         self.path = path
         data = dict(data)
-        own = {k: _table(k, data.pop(k)) for k in OPT_SECTIONS if k in data}
+        own = {k: table(k, data.pop(k)) for k in OPT_SECTIONS if k in data}
         self.base = StudyConfig.from_dict(data, path=path)
-        params = self.base.params()
         for k in ("design", "objective"):
             if k not in own:
                 raise ConfigError(k, None, f"a [{k}] section (optimization study)")
@@ -61,7 +124,6 @@ class OptimizationStudy:
             raise ConfigError("continuation.start", [c.start, c.stop], f"a range containing objective.band [{lo}, {hi}]")
         self.raw = own
         self.config_hash = sha256_text(json.dumps({"base": self.base.to_dict(), "own": own}, sort_keys=True, default=str))
-        del params
 
     def problem(self, smoothing: float | None = None) -> DesignProblem:
         from gearhbm.numerics.continuation import ContinuationOptions
@@ -80,37 +142,25 @@ class OptimizationStudy:
 
 
 def _objective(d: dict) -> Objective:
-    _check_keys("objective", d, ("band", "measure", "response", "weights", "rms_harmonics", "limits"))
-    band = d.get("band")
-    if not (isinstance(band, list) and len(band) == 2):
-        raise ConfigError("objective.band", band, "[Lambda_min, Lambda_max]")
-    band = (_number("objective.band", band[0], gt=0), _number("objective.band", band[1], gt=0))
-    measure = _string("objective.measure", d.get("measure", "peak"), MEASURES)
-    response = _string("objective.response", d.get("response", "max"), RESPONSES)
-    if measure == "average" and response == "max":
-        raise ConfigError("objective.response", response, "p1_rms, p2_rms or weighted with measure = 'average'")
-    w = d.get("weights", [1.0, 1.0])
-    if not isinstance(w, list):
-        raise ConfigError("objective.weights", w, "a list of weights >= 0, one per mesh")
-    limits = _table("objective.limits", d.get("limits", {}))
-    return Objective(band=band, measure=measure, response=response,
-                     weights=tuple(_number("objective.weights", x, ge=0) for x in w),
-                     rms_harmonics=_integer("objective.rms_harmonics", d.get("rms_harmonics", 3), ge=1),
-                     limits={k: v for k, v in limits.items()})
+    values = parse_keys("objective", OBJECTIVE, d)
+    try:
+        return Objective(**values)
+    except ArgumentError as err:
+        raise in_section(err, "objective", values) from None
 
 
 def _nlp(d: dict) -> NlpOptions:
-    import dataclasses
-    names = [f.name for f in dataclasses.fields(NlpOptions)]
-    _check_keys("nlp", d, names)
+    check_keys("nlp", d, [k.name for k in NLP])
     try:
         return NlpOptions(**d)
+    except ArgumentError as err:
+        raise in_section(err, "nlp", d) from None
     except TypeError as err:
         raise ConfigError("nlp", d, f"NlpOptions fields ({err})") from None
 
 
 def _design(d: dict, model):
-    _check_keys("design", d, ("variables", "starts"))
+    check_keys("design", d, [k.name for k in DESIGN])
     vs = d.get("variables")
     if not (isinstance(vs, list) and vs):
         raise ConfigError("design.variables", vs, "a non-empty list of {name, lower, upper[, initial]}")
@@ -118,20 +168,20 @@ def _design(d: dict, model):
     out = []
     for i, v in enumerate(vs):
         f = f"design.variables[{i}]"
-        _table(f, v)
-        _check_keys(f, v, ("name", "lower", "upper", "initial"))
-        name = _string(f"{f}.name", v.get("name"))
-        lo = _number(f"{f}.lower", v.get("lower"))
-        hi = _number(f"{f}.upper", v.get("upper"), gt=lo)
+        table(f, v)
+        check_keys(f, v, [k.name for k in VARIABLE])
+        name = string(f"{f}.name", v.get("name"))
+        lo = number(f"{f}.lower", v.get("lower"))
+        hi = number(f"{f}.upper", v.get("upper"), gt=lo)
         if name in CONTACT_RATIO and not (1 < lo and hi < 2):
             raise ConfigError(f"{f}.lower", [lo, hi], "contact-ratio bounds inside (1, 2)")
         if name not in CONTACT_RATIO:
             try:
                 model.layout.path(name, P0)
-            except ConfigError as err:
+            except ArgumentError as err:
                 raise ConfigError(f"{f}.name", name, err.valid) from None
         init = v.get("initial", design_from_baseline(model.layout, P0, name))
-        init = _number(f"{f}.initial", init)
+        init = number(f"{f}.initial", init)
         if not lo <= init <= hi:
             raise ConfigError(f"{f}.initial", init, f"a value in [{lo:g}, {hi:g}]")
         out.append(DesignVariable(name, lo, hi, init))
@@ -142,7 +192,7 @@ def _design(d: dict, model):
         if not (isinstance(s, list) and len(s) == len(out)):
             raise ConfigError(f"design.starts[{j}]", s, f"a list of {len(out)} numbers")
         for k, (x, v) in enumerate(zip(s, out)):
-            x = _number(f"design.starts[{j}][{k}]", x)
+            x = number(f"design.starts[{j}][{k}]", x)
             if not v.lower <= x <= v.upper:
                 raise ConfigError(f"design.starts[{j}][{k}]", x, f"a value in [{v.lower:g}, {v.upper:g}]")
     return out, [np.array(s, dtype=float) for s in starts]
@@ -151,28 +201,19 @@ def _design(d: dict, model):
 def _grid(d, variables):
     if d is None:
         return None
-    _check_keys("grid", d, ("variable", "points"))
+    check_keys("grid", d, [k.name for k in GRID])
     names = [v.name for v in variables]
-    name = _string("grid.variable", d.get("variable", names[0]), names)
-    return name, _integer("grid.points", d.get("points", 72), ge=2, le=2000)
+    name = string("grid.variable", d.get("variable", names[0]), names)
+    return name, integer("grid.points", d.get("points", 72), ge=2, le=2000)
 
 
 def load_optimization(directory) -> OptimizationStudy:
-    path = Path(directory)
-    path = path / "study.toml" if path.is_dir() else path
-    if not path.is_file():
-        raise ConfigError("study file", str(path), "an existing study.toml (or a folder holding one)")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(str(path), "unparsable", f"valid TOML ({err})") from None
-    return OptimizationStudy(path.resolve(), data)
+    path = study_path(directory)
+    return OptimizationStudy(path.resolve(), read_toml(path))
 
 
 def is_optimization_study(directory) -> bool:
-    path = Path(directory)
-    path = path / "study.toml" if path.is_dir() else path
     try:
-        return "design" in tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, tomllib.TOMLDecodeError):
+        return "design" in read_toml(study_path(directory))
+    except ConfigError:
         return False

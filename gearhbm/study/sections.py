@@ -1,0 +1,451 @@
+"""The computation sections of a study file: [study], [hbm], [continuation], [stability], [ni],
+[figures], [verification] and [subharmonics]. Each declares its keys once (``gearhbm.study.schema``).
+
+The option keys of [continuation], [stability] and [ni] are the fields of ContinuationOptions,
+FloquetOptions and IntegrationOptions: the library class is the one source of names, defaults
+and ranges; the declarations here add the doc text of the study-file reference.
+"""
+from __future__ import annotations
+
+from dataclasses import field
+
+import numpy as np
+
+from gearhbm import validation as v
+from gearhbm.errors import ArgumentError, ConfigError
+from gearhbm.numerics.continuation import ContinuationOptions
+from gearhbm.numerics.floquet import FloquetOptions
+from gearhbm.numerics.hbm import AFT_RULES, check_aft
+from gearhbm.numerics.integrate import IntegrationOptions
+from gearhbm.study.schema import Key, build_options, in_section, keys_to_dict, option_keys, parse_keys, section
+
+STUDY_KINDS = ("single", "cases", "bifurcation")
+FIGURE_KINDS = ("rms", "mean", "harmonics")
+FIGURE_IDS = ("rms", "mean", "harmonics_p1", "harmonics_p2", "bifurcation")
+FIGURE_FORMATS = ("png", "pdf", "svg")
+SWEEPS = ("up", "down", "both")
+LAMBDA_NAMES = ("Lambda", "Omega")
+
+
+@section("study", (
+    Key("name", "string", "", "short name (the figure title)"),
+    Key("description", "string", "", "one line shown by `gearhbm list`"),
+    Key("reference", "string", "", "what the study reproduces (paper, figure)"),
+    Key("kind", "string", "single", '`"single"` (one branch), `"cases"` (with `[[cases]]` or `[grid]`), '
+        '`"bifurcation"` (with `[bifurcation]`). Left out, the sections decide; given, it must agree with them',
+        choices=STUDY_KINDS, default_doc="implied")))
+class StudySection:
+    """[study]: free text describing the study (not part of any computation hash)."""
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "StudySection":
+        return cls(**parse_keys("study", cls.FIELDS, d))
+
+    def to_dict(self) -> dict:
+        return keys_to_dict(self.FIELDS, self)
+
+
+@section("hbm", (
+    Key("harmonics", "integer", 3, "R, harmonics of the fundamental w0 = Lambda / (q m), with n = p/q. It must "
+        "also be >= J q m to carry J force harmonics", ge=1),
+    Key("time_points", "integer", 512, "Q, AFT samples per period. The sampled dead zone has harmonics of "
+        'every order: with `aft = "sampled"` the Fig. 2 case needs Q >= 512 at R = 3 (Q = 256 gives a zig-zag '
+        'of folds at the lower mode-1 fold); with `aft = "resolved"` Q = 128 is as accurate',
+        ge=lambda d: 2 * d["harmonics"] + 1, valid_doc=">= 2R+1"),
+    Key("smoothing", "number", 0.0, "eps of the smoothed dead zone. 0 is the exact dead zone", ge=0),
+    Key("rms_harmonics", "integer", 3, "N in the paper's rms, p_rms = sqrt(sum_{r=1}^N A_r^2). It is capped at R",
+        ge=1),
+    Key("period_multiple", "integer", 1, "m: 1 for period-one motions, 2 for period-two, ...", ge=1),
+    Key("aft", "string", "sampled", 'the AFT quadrature. `"sampled"`: the trapezoid rule on the Q samples. '
+        '`"resolved"` (exact dead zone only): plus the crossing correction of `gearhbm.crossing`, which '
+        "integrates the clearance exactly on the intervals where the sampled orbit crosses +-b; the residual "
+        "becomes smooth (no staircase of short folds near grazing, see the Fig. 2 README) and Q = 128 gives "
+        'about what `"sampled"` gives at Q = 512 (a Jacobian costs 28 us against 38 us)',
+        choices=AFT_RULES, omit_default=True)))
+class HbmSection:
+    """[hbm]: the harmonic-balance discretization."""
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "HbmSection":
+        values = parse_keys("hbm", cls.FIELDS, d)
+        try:
+            check_aft(values["aft"], values["smoothing"])
+        except ArgumentError as err:
+            raise in_section(err, "hbm", ("aft",)) from None
+        return cls(**values)
+
+    def to_dict(self) -> dict:
+        # aft is left out at its default, so the config hashes of older studies stay the same.
+        return keys_to_dict(self.FIELDS, self)
+
+
+def _continuation_lambda(name, value, values):
+    if values["parameter"] in LAMBDA_NAMES:
+        raise ConfigError(name, value, "absent when the continuation parameter is Lambda itself")
+    return v.number(name, value, gt=0)
+
+
+CONTINUATION_OPTIONS = option_keys(ContinuationOptions, {
+    "ds": "initial arclength step, in [`ds_min`, `ds_max`]",
+    "ds_min": "smallest step. Below it the branch ends with status `step_too_small` and keeps its points",
+    "ds_max": "largest step",
+    "max_steps": "limit on accepted steps",
+    "tol": "Newton tolerance on the scaled HB residual",
+    "max_newton": "iterations per corrector call",
+    "newton_fast": "the step grows below this many iterations",
+    "newton_slow": "the step shrinks above this many iterations",
+    "max_angle": "largest angle (degrees) between successive tangents",
+    "corrector": '`"newton"`, `"rootfinder"` (casadi.rootfinder) or `"ipopt"`',
+    "locate": "refine special points; false only brackets them (the point before the change, `located = 0`)",
+    "locate_tol": "width of the final bracket, on the arclength, of a located special point"})
+
+
+@section("continuation", (
+    Key("parameter", "string", "Lambda", "the continuation parameter: `Lambda`, `kappa`, `phase`, `b1`, `f1`, "
+        "`W12`, `C11`, `damping_scale`, `load_scale`, ...", valid_doc="`Lambda` or any model parameter"),
+    Key("start", "number", doc="start of the range", required="a number (the parameter range is required)",
+        gt=lambda d: 0 if d["parameter"] in LAMBDA_NAMES else None, valid_doc="> 0 for Lambda"),
+    Key("stop", "number", doc="end of the range", required="a number (the parameter range is required)",
+        gt=lambda d: d["start"], valid_doc="> `start`"),
+    Key("Lambda", "number", None, "the fixed mesh frequency. Required when `parameter` is not Lambda, and not "
+        "allowed when it is", parse=_continuation_lambda, valid_doc="> 0")),
+    extra=tuple(k.name for k in CONTINUATION_OPTIONS), accepted=("start", "stop", "parameter", "Lambda"))
+class ContinuationSection:
+    """[continuation]: the branch to follow and the pseudo-arclength step control.
+
+    ``options`` holds every ContinuationOptions field (defaults filled in).
+    """
+
+    options: dict = field(default_factory=dict)
+    OPTIONS = CONTINUATION_OPTIONS
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ContinuationSection":
+        v.check_keys("continuation", d, cls.ALL_KEYS)
+        for key in cls.FIELDS:              # the range first, before the parameter's name
+            if key.required is not None and key.name not in d:
+                raise ConfigError(f"continuation.{key.name}", None, key.required)
+        own = {k: x for k, x in d.items() if k in cls.KEYS}
+        values = parse_keys("continuation", cls.FIELDS, own, check=False)
+        if values["parameter"] not in LAMBDA_NAMES and values["Lambda"] is None:
+            raise ConfigError("continuation.Lambda", None,
+                              f"a mesh frequency > 0 (fixed while {values['parameter']} is continued)")
+        opts = build_options("continuation", ContinuationOptions, cls.OPTIONS,
+                             {k: x for k, x in d.items() if k not in cls.KEYS})
+        return cls(**values, options=opts)
+
+    def to_dict(self) -> dict:
+        return {**keys_to_dict(self.FIELDS, self), **self.options}
+
+    def make_options(self) -> ContinuationOptions:
+        """The ContinuationOptions of this section."""
+        return ContinuationOptions(**self.options)
+
+
+STABILITY_OPTIONS = option_keys(FloquetOptions, {
+    "method": '`"rk4"` (fixed-step RK4, fast) or `"cvodes"` (adaptive reference)',
+    "steps": "RK4 steps per excitation period (>= 4)",
+    "jit": "compile the RK4 function with the C compiler (about 0.7 s once, then about 8 times faster)",
+    "rtol": "cvodes relative tolerance", "atol": "cvodes absolute tolerance",
+    "unstable_tol": "unstable when max \\|mu\\| > 1 + `unstable_tol`",
+    "liouville_tol": "accuracy guard on \\|prod(mu) - exp(-tr(C) T)\\| / exp(-tr(C) T)",
+    "cvodes_method": '`"adams"` or `"bdf"`',
+    "max_num_steps": "cvodes step limit per period",
+    "slope": 'how RK4 samples g\'(p): `"sample"`, `"average"` or `"auto"`',
+    "refine": "double the RK4 steps at low Lambda (the excitation period is long there), so that a step "
+              "resolves the fastest linear mode",
+    "threads": "threads that compute the multipliers of a branch's points (one batched call; 0 = one per core, "
+               "or cores / N in each worker of `--jobs N`, or the `GEARHBM_THREADS` environment variable); "
+               "the numbers do not depend on it"})
+
+
+@section("stability", (
+    Key("enabled", "boolean", True, "false: no stability (the `stable` column is -1, there are no multiplier "
+        "columns)"),), extra=tuple(k.name for k in STABILITY_OPTIONS))
+class StabilitySection:
+    """[stability]: Floquet multipliers of every branch point. ``options``: FloquetOptions fields."""
+
+    options: dict = field(default_factory=dict)
+    OPTIONS = STABILITY_OPTIONS
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "StabilitySection":
+        v.check_keys("stability", d, cls.ALL_KEYS)
+        values = parse_keys("stability", cls.FIELDS, {k: x for k, x in d.items() if k == "enabled"}, check=False)
+        opts = build_options("stability", FloquetOptions, cls.OPTIONS, {k: x for k, x in d.items() if k != "enabled"})
+        return cls(**values, options=opts)
+
+    def to_dict(self) -> dict:
+        return {**keys_to_dict(self.FIELDS, self), **self.options}
+
+    def make_options(self) -> FloquetOptions | None:
+        """The FloquetOptions, or None when stability is disabled."""
+        return FloquetOptions(**self.options) if self.enabled else None
+
+
+NI_OPTIONS = option_keys(IntegrationOptions, {
+    "rtol": ("CVODES relative tolerance", "(0, 1e-3]"), "atol": ("CVODES absolute tolerance", "> 0"),
+    "transient_periods": "excitation periods integrated and discarded at each frequency",
+    "max_period": "largest period multiple detected on the Poincare map",
+    "period_tol": "tolerance of the period test, relative to the state scale",
+    "record_periods": "recorded window when no period <= `max_period` is found",
+    "samples_per_period": "time samples per period in the recorded window",
+    "harmonics": "harmonics of w0 whose amplitudes are written (`p1_A1`...)",
+    "rms_harmonics": ("harmonics in the rms (3 = the paper's)", None, "`hbm.rms_harmonics`"),
+    "method": '`"adams"` or `"bdf"`',
+    "max_steps": "CVODES step limit between two output points"})
+
+
+def _ni_step(name, value, values):
+    step = v.number(name, value, gt=0)
+    start, stop = values["start"], values["stop"]
+    if (stop - start) / step > 100000:
+        raise ConfigError(name, step, f">= (stop - start) / 100000 = {(stop - start) / 1e5:g}")
+    return step
+
+
+@section("ni", (
+    Key("sweep", "string", "both", "sweep directions (`results/sweep_up.csv`, `results/sweep_down.csv`)",
+        choices=SWEEPS),
+    Key("start", "number", None, "lowest Lambda. Required when the continuation parameter is not Lambda", gt=0,
+        default_doc="`continuation.start`"),
+    Key("stop", "number", None, "highest Lambda", gt=lambda d: d["start"], default_doc="`continuation.stop`",
+        valid_doc="> `start`"),
+    Key("step", "number", 0.01, "grid spacing. The grid holds both ends, `round((stop - start) / step) + 1` "
+        "points", parse=_ni_step, valid_doc="> 0"),
+    Key("smoothing", "number", 0.0, "dead-zone smoothing of the integrated model (0 = exact, the reference)",
+        ge=0)), extra=tuple(k.name for k in NI_OPTIONS), accepted=("start", "stop", "sweep", "step", "smoothing"))
+class NiSection:
+    """[ni]: numerical-integration frequency sweeps (the reference). Absent: no NI.
+
+    ``options`` holds every IntegrationOptions field (defaults filled in; ``rms_harmonics``
+    defaults to hbm.rms_harmonics so HBM and NI rms mean the same).
+    """
+
+    options: dict = field(default_factory=dict)
+    OPTIONS = NI_OPTIONS
+
+    @classmethod
+    def from_dict(cls, d: dict, cont: ContinuationSection, hbm: HbmSection) -> "NiSection":
+        v.check_keys("ni", d, cls.ALL_KEYS)
+        if cont.parameter not in LAMBDA_NAMES and not ("start" in d and "stop" in d):
+            raise ConfigError("ni.start", d.get("start"), "a Lambda range (ni.start and ni.stop): "
+                              "the sweeps are in Lambda, the continuation is not")
+        values = parse_keys("ni", cls.FIELDS, {k: x for k, x in d.items() if k in cls.KEYS},
+                            {"start": cont.start, "stop": cont.stop}, check=False)
+        opts = build_options("ni", IntegrationOptions, cls.OPTIONS,
+                             {k: x for k, x in d.items() if k not in cls.KEYS},
+                             overrides={"rms_harmonics": hbm.rms_harmonics})
+        return cls(**values, options=opts)
+
+    def to_dict(self) -> dict:
+        return {**keys_to_dict(self.FIELDS, self), **self.options}
+
+    @property
+    def directions(self) -> tuple:
+        return ("up", "down") if self.sweep == "both" else (self.sweep,)
+
+    def grid(self) -> np.ndarray:
+        """Lambda values of the sweep, ascending, start and stop included."""
+        n = max(int(round((self.stop - self.start) / self.step)), 1)
+        # Rounded to 12 digits so the grid (and the CSV) does not carry accumulated float error.
+        return np.round(np.linspace(self.start, self.stop, n + 1), 12)
+
+    def make_options(self) -> IntegrationOptions:
+        """The IntegrationOptions of this section."""
+        return IntegrationOptions(**self.options)
+
+
+def _figure_kinds(name, kinds, values):
+    if not isinstance(kinds, list):
+        raise ConfigError(name, kinds, f"a list drawn from {list(FIGURE_KINDS)}")
+    for k in kinds:
+        v.string(name, k, FIGURE_KINDS)
+    return tuple(dict.fromkeys(kinds))
+
+
+def _figure_names(name, names, values):
+    v.check_keys(name, v.table(name, names), FIGURE_IDS)
+    for k, x in names.items():
+        if not isinstance(x, str) or not x or any(c in x for c in "/\\:") or x.startswith("."):
+            raise ConfigError(f"{name}.{k}", x, "a file name without folder or extension")
+    return dict(names)
+
+
+@section("figures", (
+    Key("enabled", "boolean", True, "false: no figures stage"),
+    Key("kinds", "list", FIGURE_KINDS, "`rms`: p_l^(rms) against the parameter (Fig. 2). `mean`: u_1^(l) "
+        "(Fig. 3). `harmonics`: A_1..A_3 of each p_l (Figs. 4, 5)", parse=_figure_kinds,
+        valid_doc="from these three", json={"type": "array", "items": {"enum": list(FIGURE_KINDS)}}),
+    Key("format", "string", "png", "file format", choices=FIGURE_FORMATS),
+    Key("dpi", "integer", 150, "resolution", ge=20, le=1200),
+    Key("names", "table", {}, "file names without extension (default: the id, e.g. `figures/rms.png`)",
+        parse=_figure_names, valid_doc="keys " + ", ".join(f"`{i}`" for i in FIGURE_IDS),
+        json={"type": "object", "properties": {i: {"type": "string"} for i in FIGURE_IDS},
+              "additionalProperties": False}),
+    Key("ni_markers", "integer", 80, "at most this many NI markers per sweep and panel (every k-th point; "
+        "0 = all). The CSV always has every point", ge=0)))
+class FiguresSection:
+    """[figures]: which figures to draw and how."""
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "FiguresSection":
+        return cls(**parse_keys("figures", cls.FIELDS, d))
+
+    def to_dict(self) -> dict:
+        return keys_to_dict(self.FIELDS, self)
+
+    def file_name(self, figure_id: str) -> str:
+        return f"{self.names.get(figure_id, figure_id)}.{self.format}"
+
+
+@section("verification", (
+    Key("harmonics", "integer", 9, "R of the verifying HB (a converged one: 15 for the Fig. 2 case)", ge=1, le=200),
+    Key("time_points", "integer", 1024, "Q of the verifying HB", ge=lambda d: 2 * d["harmonics"] + 1,
+        valid_doc=">= 2R+1")))
+class VerificationSection:
+    """[verification]: HBM at a converged R against every stable period-1 NI point (same branch)."""
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "VerificationSection":
+        return cls(**parse_keys("verification", cls.FIELDS, v.table("verification", d)))
+
+    def to_dict(self) -> dict:
+        return keys_to_dict(self.FIELDS, self)
+
+
+def even_time_points(name, value, values):
+    q = v.integer(name, value, ge=2 * values["harmonics"] + 1)
+    if q % 2:
+        raise ConfigError(name, q, "an even integer (it is halved for period 1)")
+    return q
+
+
+def png_name(name, value, values):
+    fig = v.string(name, value)
+    if not fig.endswith(".png") or "/" in fig:
+        raise ConfigError(name, fig, "a file name ending in .png (written to figures/)")
+    return fig
+
+
+@section("subharmonics", (
+    Key("depth", "integer", 1, "1: period 2; 2: also period 4; ...", ge=1, le=4),
+    Key("harmonics", "integer", 18, "R of the period-2 HB, in orders of Lambda/2 (doubled at each level)",
+        ge=2, le=400),
+    Key("time_points", "integer", 1024, "Q of the period-2 HB (doubled at each level)", parse=even_time_points,
+        valid_doc="even, >= 2R+1"),
+    Key("start", "number", None, "Lambda window of the subharmonic branches (low end)", gt=0,
+        default_doc="the continuation range"),
+    Key("stop", "number", None, "Lambda window of the subharmonic branches (high end)", gt=lambda d: d["start"],
+        default_doc="the continuation range", valid_doc="> `start`"),
+    Key("figure", "string", "fig02_period2.png", "the overlay figure in `figures/`", parse=png_name,
+        valid_doc="a `.png` file name")))
+class SubharmonicsSection:
+    """[subharmonics]: period-2 (4, ...) branches switched from the period doublings of the branch."""
+
+    @classmethod
+    def from_dict(cls, d: dict, cont: ContinuationSection) -> "SubharmonicsSection":
+        window = {"start": min(cont.start, cont.stop), "stop": max(cont.start, cont.stop)}
+        return cls(**parse_keys("subharmonics", cls.FIELDS, v.table("subharmonics", d), window))
+
+    def to_dict(self) -> dict:
+        return keys_to_dict(self.FIELDS, self)
+
+
+def _grid_points(start, stop, step) -> int:
+    return int(round((stop - start) / step)) + 1
+
+
+def _bifurcation_step(name, value, values):
+    step = v.number(name, value, gt=0)
+    start, stop = values["start"], values["stop"]
+    if _grid_points(start, stop, step) > 20000:
+        raise ConfigError(name, step, f">= (stop - start) / 20000 = {(stop - start) / 2e4:g}")
+    return step
+
+
+def _bifurcation_rtol(name, value, values):
+    rtol = v.number(name, value, gt=0)
+    if rtol > 1e-3:
+        raise ConfigError(name, rtol, "a number in (0, 1e-3]")
+    return rtol
+
+
+def _panels(name, value, values) -> tuple:
+    start, stop = values["start"], values["stop"]
+    if not isinstance(value, list) or not all(isinstance(x, list) and len(x) == 2 for x in value):
+        raise ConfigError(name, value, "a list of [Lambda_min, Lambda_max] pairs")
+    out = []
+    for lo, hi in value:
+        lo = v.number(name, lo, ge=start)
+        hi = v.number(name, hi, gt=lo)
+        if hi > stop:
+            raise ConfigError(name, hi, f"<= bifurcation.stop = {stop:g}")
+        out.append((lo, hi))
+    return tuple(out)
+
+
+def _overlay_time_points(name, value, values):
+    q = v.integer(name, value, ge=8)
+    r = values["overlay_harmonics"]
+    if q < 2 * r + 1 or q % 2:
+        raise ConfigError(name, q, f"an even integer >= 2 overlay_harmonics + 1 = {2 * r + 1}")
+    return q
+
+
+_RANGE = "a Lambda > 0 (the range is required)"
+
+
+@section("bifurcation", (
+    Key("start", "number", doc="Lambda range (low end)", required=_RANGE, gt=0),
+    Key("stop", "number", doc="Lambda range (high end)", required=_RANGE, gt=lambda d: d["start"],
+        valid_doc="> `start`"),
+    Key("step", "number", 0.002, "grid spacing (at most 20000 points)", parse=_bifurcation_step, valid_doc="> 0"),
+    Key("direction", "string", "down", "sweep direction. The upper branch of a softening resonance is followed "
+        "downward", choices=("up", "down")),
+    Key("start_from", "string", "hbm_upper", "`hbm_upper`: each chunk starts from the HBM period-1 solution of "
+        "largest p1_rms at its first Lambda, from the branch of `[continuation]` (computed first, "
+        "`results/branch.*`); `rest`: the static deflection", choices=("hbm_upper", "rest")),
+    Key("chunks", "integer", 1, "contiguous pieces of the range, each started afresh as `start_from` says; they "
+        "run in parallel with `--jobs`. Fixed here so that the results do not depend on the number of workers",
+        ge=1, le=lambda d: max(1, _grid_points(d["start"], d["stop"], d["step"]) // 2),
+        valid_doc=">= 1, <= half the grid points"),
+    Key("transient_periods", "integer", 400, "periods integrated and discarded at each Lambda", ge=0),
+    Key("points", "integer", 64, "Poincare points recorded at each Lambda", ge=2, le=4096),
+    Key("max_period", "integer", 24, "largest period detected", ge=1, le=lambda d: d["points"] // 2,
+        valid_doc="1..points/2"),
+    Key("period_tol", "number", 1e-5, "tolerance of the period test, relative to the largest state component",
+        gt=0, lt=1),
+    Key("rtol", "number", 1e-9, "CVODES relative tolerance", parse=_bifurcation_rtol, valid_doc="(0, 1e-3]"),
+    Key("atol", "number", 1e-11, "CVODES absolute tolerance", gt=0),
+    Key("panels", "list", (), "one figure panel per Lambda range `[lo, hi]` (Fig. 12 (a), (b))", parse=_panels,
+        default_doc="the whole range", valid_doc="within the range",
+        json={"type": "array", "items": {"type": "array", "items": {"type": "number"}, "minItems": 2,
+                                         "maxItems": 2}}),
+    Key("overlay_depth", "integer", 0, "1: overlay the period-2 HB branches switched from the period doublings "
+        "of the start branch (and that branch) on the diagram, as Poincare values p1(t = kT); 2: also period 4; "
+        'writes `results/overlay_branches.csv`. 0 unless `start_from = "hbm_upper"`', ge=0, le=3),
+    Key("overlay_harmonics", "integer", 12, "R of the period-2 overlay HB, in orders of Lambda/2 (doubled per "
+        "level)", ge=2, le=400),
+    Key("overlay_time_points", "integer", 1024, "Q of the period-2 overlay HB", parse=_overlay_time_points,
+        valid_doc="even, >= 2R+1")))
+class BifurcationSection:
+    """[bifurcation]: a Poincare-section sweep in Lambda by NI (the paper's Fig. 12)."""
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "BifurcationSection":
+        out = cls(**parse_keys("bifurcation", cls.FIELDS, v.table("bifurcation", d)))
+        if out.overlay_depth and out.start_from != "hbm_upper":
+            raise ConfigError("bifurcation.overlay_depth", out.overlay_depth,
+                              '0 unless start_from = "hbm_upper" (the overlay switches from that branch)')
+        if out.chunks > 1 and out.start_from != "hbm_upper":
+            raise ConfigError("bifurcation.chunks", out.chunks,
+                              '1 unless start_from = "hbm_upper" (each chunk needs its own start state)')
+        return out
+
+    def to_dict(self) -> dict:
+        return keys_to_dict(self.FIELDS, self)
+
+    def grid(self) -> np.ndarray:
+        n = max(int(round((self.stop - self.start) / self.step)), 1)
+        return np.round(np.linspace(self.start, self.stop, n + 1), 12)
