@@ -203,6 +203,13 @@ def _cmd_optimize(args) -> int:
     return cli_optimize(args.directory, force=args.force, quiet=args.quiet)
 
 
+def _cmd_schema(args) -> int:
+    import json
+    from gearhbm.study.reference import json_schema
+    print(json.dumps(json_schema(), indent=2))
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="gearhbm", description="Nonlinear dynamics of two-mesh gear trains: "
                                 "harmonic balance, continuation, Floquet stability and NI studies.")
@@ -247,6 +254,9 @@ def build_parser() -> argparse.ArgumentParser:
     ls = sub.add_parser("list", help="presets and the studies under ./studies")
     ls.add_argument("--studies", default="studies", help="folder holding study folders (default ./studies)")
     ls.set_defaults(func=_cmd_list)
+
+    sc = sub.add_parser("schema", help="print the JSON Schema of study.toml (gearhbm schema > study.schema.json)")
+    sc.set_defaults(func=_cmd_schema)
     return p
 
 

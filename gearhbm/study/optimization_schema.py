@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gearhbm.design.optimize import MEASURES, RESPONSES, DesignProblem, NlpOptions, Objective
+from gearhbm.design.optimize import FORMULATIONS, HESSIANS, MEASURES, RESPONSES, DesignProblem, NlpOptions, Objective
 from gearhbm.design.space import CONTACT_RATIO, DesignSpace, DesignVariable, design_from_baseline
 from gearhbm.errors import ArgumentError, ConfigError
 from gearhbm.io import sha256_text
@@ -80,21 +80,21 @@ GRID = (
         "`figures/grid_objective.png`)", ge=2, le=2000))
 
 NLP = option_keys(NlpOptions, {
-    "grid_points": "fixed frequencies in the band (guards between the peaks)",
+    "grid_points": ("fixed frequencies in the band (guards between the peaks)", ">= 2"),
     "track_peaks": "track the response peaks as NLP variables",
     "max_peaks": "tracked peaks per response",
-    "peak_window": "a tracked peak stays within this distance of its start",
+    "peak_window": ("a tracked peak stays within this distance of its start", "> 0"),
     "max_iter": "IPOPT iterations per NLP", "tol": "IPOPT tolerance",
-    "hessian": "IPOPT Hessian (`exact` or a limited-memory approximation)",
+    "hessian": ("IPOPT Hessian (`exact` or a limited-memory approximation)", ", ".join(f"`{h}`" for h in HESSIANS)),
     "print_level": "IPOPT output level",
-    "smoothing": "clearance smoothing eps of the NLP model (peak tracking needs a continuous J_x); the "
-                 "verification uses the exact model",
-    "trust_radius": "first trust region, fraction of each design range",
+    "smoothing": ("clearance smoothing eps of the NLP model (peak tracking needs a continuous J_x); the "
+                  "verification uses the exact model", ">= 0"),
+    "trust_radius": ("first trust region, fraction of each design range", "(0, 1]"),
     "x_radius": "HB coefficients move at most `trust_radius * x_radius`",
     "max_outer": "trust-region NLPs per start",
     "min_radius": "smallest trust region", "max_radius": "the trust region grows (x2 per accepted step) up to this",
-    "formulation": "`grid`: HB at `grid_points` frequencies plus tracked peaks; `peaks`: tracked peaks only "
-                   "(plus the two band ends)",
+    "formulation": ("`grid`: HB at `grid_points` frequencies plus tracked peaks; `peaks`: tracked peaks only "
+                    "(plus the two band ends)", ", ".join(f"`{f}`" for f in FORMULATIONS)),
     "peak_fraction": "`peaks`: track the peaks above this fraction of the largest",
     "warm_ds_max": "`peaks`: largest step of the coarse warm-start continuation",
     "warm_tol": "`peaks`: Newton tolerance of the warm-start continuation",

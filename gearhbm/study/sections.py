@@ -57,7 +57,7 @@ class StudySection:
         ge=1),
     Key("period_multiple", "integer", 1, "m: 1 for period-one motions, 2 for period-two, ...", ge=1),
     Key("aft", "string", "sampled", 'the AFT quadrature. `"sampled"`: the trapezoid rule on the Q samples. '
-        '`"resolved"` (exact dead zone only): plus the crossing correction of `gearhbm.crossing`, which '
+        '`"resolved"` (exact dead zone only): plus the crossing correction of `gearhbm.numerics.crossing`, which '
         "integrates the clearance exactly on the intervals where the sampled orbit crosses +-b; the residual "
         "becomes smooth (no staircase of short folds near grazing, see the Fig. 2 README) and Q = 128 gives "
         'about what `"sampled"` gives at Q = 512 (a Jacobian costs 28 us against 38 us)',
@@ -86,18 +86,19 @@ def _continuation_lambda(name, value, values):
 
 
 CONTINUATION_OPTIONS = option_keys(ContinuationOptions, {
-    "ds": "initial arclength step, in [`ds_min`, `ds_max`]",
-    "ds_min": "smallest step. Below it the branch ends with status `step_too_small` and keeps its points",
-    "ds_max": "largest step",
-    "max_steps": "limit on accepted steps",
-    "tol": "Newton tolerance on the scaled HB residual",
-    "max_newton": "iterations per corrector call",
-    "newton_fast": "the step grows below this many iterations",
-    "newton_slow": "the step shrinks above this many iterations",
-    "max_angle": "largest angle (degrees) between successive tangents",
-    "corrector": '`"newton"`, `"rootfinder"` (casadi.rootfinder) or `"ipopt"`',
+    "ds": ("initial arclength step", "[`ds_min`, `ds_max`]"),
+    "ds_min": ("smallest step. Below it the branch ends with status `step_too_small` and keeps its points", "> 0"),
+    "ds_max": ("largest step", "> `ds_min`"),
+    "max_steps": ("limit on accepted steps", ">= 1"),
+    "tol": ("Newton tolerance on the scaled HB residual", "(0, 1e-3]"),
+    "max_newton": ("iterations per corrector call", ">= 1"),
+    "newton_fast": ("the step grows below this many iterations", ">= 1"),
+    "newton_slow": ("the step shrinks above this many iterations", ">= 1"),
+    "max_angle": ("largest angle (degrees) between successive tangents", "(0, 90]"),
+    "corrector": ('`"newton"` (damped Newton), `"rootfinder"` (casadi.rootfinder) or `"ipopt"` (casadi.nlpsol)',
+                  "`newton`, `rootfinder`, `ipopt`"),
     "locate": "refine special points; false only brackets them (the point before the change, `located = 0`)",
-    "locate_tol": "width of the final bracket, on the arclength, of a located special point"})
+    "locate_tol": ("width of the final bracket, on the arclength, of a located special point", "(0, 1]")})
 
 
 @section("continuation", (
@@ -143,20 +144,21 @@ class ContinuationSection:
 
 
 STABILITY_OPTIONS = option_keys(FloquetOptions, {
-    "method": '`"rk4"` (fixed-step RK4, fast) or `"cvodes"` (adaptive reference)',
-    "steps": "RK4 steps per excitation period (>= 4)",
+    "method": ('`"rk4"` (fixed-step RK4, fast) or `"cvodes"` (adaptive reference)', "`rk4`, `cvodes`"),
+    "steps": ("RK4 steps per mesh cycle (the excitation period of period-1 motions)", ">= 4"),
     "jit": "compile the RK4 function with the C compiler (about 0.7 s once, then about 8 times faster)",
-    "rtol": "cvodes relative tolerance", "atol": "cvodes absolute tolerance",
-    "unstable_tol": "unstable when max \\|mu\\| > 1 + `unstable_tol`",
-    "liouville_tol": "accuracy guard on \\|prod(mu) - exp(-tr(C) T)\\| / exp(-tr(C) T)",
-    "cvodes_method": '`"adams"` or `"bdf"`',
-    "max_num_steps": "cvodes step limit per period",
-    "slope": 'how RK4 samples g\'(p): `"sample"`, `"average"` or `"auto"`',
+    "rtol": ("cvodes relative tolerance", "(0, 1e-2)"), "atol": ("cvodes absolute tolerance", "> 0"),
+    "unstable_tol": ("unstable when max \\|mu\\| > 1 + `unstable_tol`", "> 0"),
+    "liouville_tol": ("accuracy guard on \\|prod(mu) - exp(-tr(C) T)\\| / exp(-tr(C) T)", "> 0"),
+    "cvodes_method": ("cvodes multistep method", "`adams`, `bdf`"),
+    "max_num_steps": ("cvodes step limit per period", ">= 100"),
+    "slope": ("how RK4 samples g'(p) at its stages (`auto`: average for the exact dead zone and small "
+              "smoothing, sample otherwise)", "`auto`, `sample`, `average`"),
     "refine": "double the RK4 steps at low Lambda (the excitation period is long there), so that a step "
               "resolves the fastest linear mode",
-    "threads": "threads that compute the multipliers of a branch's points (one batched call; 0 = one per core, "
-               "or cores / N in each worker of `--jobs N`, or the `GEARHBM_THREADS` environment variable); "
-               "the numbers do not depend on it"})
+    "threads": ("threads that compute the multipliers of a branch's points (one batched call; 0 = one per core, "
+                "or cores / N in each worker of `--jobs N`, or the `GEARHBM_THREADS` environment variable); "
+                "the numbers do not depend on it", ">= 0")})
 
 
 @section("stability", (
@@ -185,15 +187,15 @@ class StabilitySection:
 
 NI_OPTIONS = option_keys(IntegrationOptions, {
     "rtol": ("CVODES relative tolerance", "(0, 1e-3]"), "atol": ("CVODES absolute tolerance", "> 0"),
-    "transient_periods": "excitation periods integrated and discarded at each frequency",
-    "max_period": "largest period multiple detected on the Poincare map",
-    "period_tol": "tolerance of the period test, relative to the state scale",
-    "record_periods": "recorded window when no period <= `max_period` is found",
-    "samples_per_period": "time samples per period in the recorded window",
-    "harmonics": "harmonics of w0 whose amplitudes are written (`p1_A1`...)",
-    "rms_harmonics": ("harmonics in the rms (3 = the paper's)", None, "`hbm.rms_harmonics`"),
-    "method": '`"adams"` or `"bdf"`',
-    "max_steps": "CVODES step limit between two output points"})
+    "transient_periods": ("excitation periods integrated and discarded at each frequency", ">= 0"),
+    "max_period": ("largest period multiple detected on the Poincare map", "1..256"),
+    "period_tol": ("tolerance of the period test, relative to the state scale", "(0, 1)"),
+    "record_periods": ("recorded window when no period <= `max_period` is found", ">= 1"),
+    "samples_per_period": ("time samples per period in the recorded window", ">= 2 max(harmonics, rms_harmonics) + 1"),
+    "harmonics": ("harmonics of w0 whose amplitudes are written (`p1_A1`...)", ">= 1"),
+    "rms_harmonics": ("harmonics in the rms (3 = the paper's)", ">= 1", "`hbm.rms_harmonics`"),
+    "method": ("CVODES multistep method (the problem is not stiff)", "`adams`, `bdf`"),
+    "max_steps": ("CVODES step limit between two output points", ">= 100")})
 
 
 def _ni_step(name, value, values):
