@@ -109,3 +109,21 @@ def test_check_exits_2_on_an_invalid_study(tmp_path, capsys):
     assert main(["check", str(tmp_path)]) == 2
     assert "hbm.harmonics = 0 is not valid: expected an integer >= 1" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["study.toml"]
+
+
+def test_committed_studies_validate_against_the_json_schema():
+    """With a JSON Schema validator at hand (optional), what editors will check: every committed
+    study as written and normalized is valid, and a wrong key or range is flagged."""
+    jsonschema = pytest.importorskip("jsonschema")
+    from gearhbm.study.config import load_study
+    schema = reference.json_schema()
+    jsonschema.Draft7Validator.check_schema(schema)
+    validator = jsonschema.Draft7Validator(schema)
+    for path in sorted((REPO / "studies").glob("*/study.toml")):
+        data = tomllib.loads(path.read_text())
+        assert not list(validator.iter_errors(data)), path
+        if "design" not in data:
+            assert not list(validator.iter_errors(load_study(path).to_dict())), path
+    bad = {"hbm": {"harmonics": 0, "harmonic": 3}, "continuation": {"start": "x"}}
+    assert {tuple(e.path) for e in validator.iter_errors(bad)} == {("hbm", "harmonics"), ("hbm",),
+                                                                   ("continuation", "start"), ("continuation",)}

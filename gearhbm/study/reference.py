@@ -20,6 +20,7 @@ from gearhbm.study.config import SECTIONS
 from gearhbm.study.grid import CASE_FIELDS, CASE_SECTIONS, GRID_FIELDS
 from gearhbm.study.maps import MapsSection
 from gearhbm.study.model_section import CONVERTED, DIMENSIONLESS, EXPLICIT, GEARS, STIFFNESS_TABLE
+from gearhbm.study.schema import plain
 from gearhbm.study.sections import (BifurcationSection, ContinuationSection, FiguresSection, HbmSection,
                                     NiSection, StabilitySection, StudySection, SubharmonicsSection,
                                     VerificationSection)
@@ -105,14 +106,6 @@ def documented_blocks(text: str) -> list[str]:
 
 
 # --- JSON Schema -----------------------------------------------------------------------------------
-def _plain(x):
-    if isinstance(x, (list, tuple)):
-        return [_plain(y) for y in x]
-    if isinstance(x, dict):
-        return {k: _plain(y) for k, y in x.items()}
-    return x
-
-
 def key_schema(key) -> dict:
     """JSON Schema of one key."""
     base = {"integer": {"type": "integer"}, "number": {"type": "number"}, "string": {"type": "string"},
@@ -127,7 +120,7 @@ def key_schema(key) -> dict:
         if b is not None and not callable(b) and key.type in ("integer", "number"):
             out[word] = b
     if key.default is not None and key.required is None:
-        out["default"] = _plain(key.default)
+        out["default"] = plain(key.default)
     if key.doc:
         out["description"] = key.doc
     return out

@@ -1,7 +1,7 @@
 """The field-declaration engine of the study-file schema.
 
 A section declares its keys once, as a tuple of :class:`Key` (type, default, range, doc).
-From that one declaration come the parsing (:func:`parse_keys`, with today's one-line errors),
+From that one declaration come the parsing (:func:`parse_keys`, with one-line errors that name the field and its range),
 the normalized dict (:func:`keys_to_dict`), the section's frozen dataclass (:func:`section`),
 the key tables of ``docs/study_file.md`` and the JSON Schema (``gearhbm.study.reference``).
 
