@@ -350,10 +350,13 @@ def test_cvodes_failure_is_a_convergence_error(preset):
     ("slope", "mean"),
 ])
 def test_option_validation_names_the_field(field, value):
-    with pytest.raises(ConfigError) as err:
+    # The library names its own argument (not a ConfigError); the study schema adds "stability.".
+    with pytest.raises(ArgumentError) as err:
         FloquetOptions(**{field: value})
-    assert err.value.field == f"stability.{field}"
-    assert f"stability.{field}" in str(err.value)
+    assert not isinstance(err.value, ConfigError)
+    assert err.value.field == field
+    assert str(err.value).startswith(f"{field} = ")
+    assert err.value.prefixed("stability").field == f"stability.{field}"
 
 
 def test_default_options_are_valid_and_hashable():
@@ -378,7 +381,7 @@ def test_batched_analysis_is_bit_identical_across_refinement_levels(preset):
             one = F.analyse(x, P)
             np.testing.assert_array_equal(b.monodromy, one.monodromy)
             np.testing.assert_array_equal(b.multipliers, one.multipliers)
-    with pytest.raises(ConfigError, match="stability.threads"):
+    with pytest.raises(ArgumentError, match="^threads"):
         FloquetOptions(threads=-1)
 
 

@@ -216,13 +216,13 @@ def test_sweep_keyboard_interrupt_keeps_finished_points(paper):
     ("samples_per_period", 10), ("method", "rk4"),
 ])
 def test_bad_option_names_field(field, value):
-    with pytest.raises(ConfigError) as e:
+    with pytest.raises(ArgumentError) as e:
         IntegrationOptions(**{field: value})
-    assert e.value.field == f"ni.{field}"
+    assert e.value.field == field and not isinstance(e.value, ConfigError)
 
 
 def test_bad_call_arguments(paper):
-    with pytest.raises(ConfigError, match="ni.nope"):
+    with pytest.raises(ArgumentError, match="^nope"):
         IntegrationOptions.from_dict({"nope": 1})
     # Call arguments are named as they are in the call (ArgumentError, not a study-file error).
     with pytest.raises(ArgumentError, match="^direction"):

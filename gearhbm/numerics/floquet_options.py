@@ -1,6 +1,7 @@
 """How Floquet monodromy matrices are computed and judged (:class:`FloquetOptions`).
 
-The options are validated here, with errors that name the study-file field (``stability.steps``).
+The options are validated here, with errors that name the field itself (``steps``, not
+``stability.steps``); the study schema adds the section prefix.
 """
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gearhbm.errors import ConfigError
+from gearhbm.errors import ArgumentError
 from gearhbm.validation import is_int
 
 _log = logging.getLogger(__name__)
@@ -90,27 +91,27 @@ class FloquetOptions:
 
     def __post_init__(self):
         if self.method not in METHODS:
-            raise ConfigError("stability.method", self.method, f"one of {list(METHODS)}")
+            raise ArgumentError("method", self.method, f"one of {list(METHODS)}")
         if not is_int(self.steps) or self.steps < 4:
-            raise ConfigError("stability.steps", self.steps, "an integer >= 4 (RK4 steps per mesh cycle)")
+            raise ArgumentError("steps", self.steps, "an integer >= 4 (RK4 steps per mesh cycle)")
         if not isinstance(self.jit, (bool, np.bool_)):
-            raise ConfigError("stability.jit", self.jit, "true or false")
+            raise ArgumentError("jit", self.jit, "true or false")
         for name in ("rtol", "atol", "unstable_tol", "liouville_tol"):
             v = getattr(self, name)
             if not _is_pos_float(v):
-                raise ConfigError(f"stability.{name}", v, "a finite number > 0")
+                raise ArgumentError(name, v, "a finite number > 0")
         if self.rtol >= 1e-2:
-            raise ConfigError("stability.rtol", self.rtol, "a number in (0, 1e-2)")
+            raise ArgumentError("rtol", self.rtol, "a number in (0, 1e-2)")
         if self.cvodes_method not in ("adams", "bdf"):
-            raise ConfigError("stability.cvodes_method", self.cvodes_method, "'adams' or 'bdf'")
+            raise ArgumentError("cvodes_method", self.cvodes_method, "'adams' or 'bdf'")
         if not is_int(self.max_num_steps) or self.max_num_steps < 100:
-            raise ConfigError("stability.max_num_steps", self.max_num_steps, "an integer >= 100")
+            raise ArgumentError("max_num_steps", self.max_num_steps, "an integer >= 100")
         if not isinstance(self.refine, (bool, np.bool_)):
-            raise ConfigError("stability.refine", self.refine, "true or false")
+            raise ArgumentError("refine", self.refine, "true or false")
         if not is_int(self.threads) or self.threads < 0:
-            raise ConfigError("stability.threads", self.threads, "an integer >= 0 (0: one per core)")
+            raise ArgumentError("threads", self.threads, "an integer >= 0 (0: one per core)")
         if self.slope not in ("auto", "sample", "average"):
-            raise ConfigError("stability.slope", self.slope, "'auto', 'sample' or 'average'")
+            raise ArgumentError("slope", self.slope, "'auto', 'sample' or 'average'")
 
     def resolved_slope(self, smoothing: float) -> str:
         """The RK4 slope rule used for a model with this smoothing ("sample" or "average")."""

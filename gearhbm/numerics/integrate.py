@@ -35,7 +35,7 @@ import numpy as np
 
 from gearhbm import caches, fourier
 from gearhbm.validation import is_int as _is_int
-from gearhbm.errors import ArgumentError, ConfigError, ConvergenceError
+from gearhbm.errors import ArgumentError, ConvergenceError
 from gearhbm.numerics.periods import detect_period
 from gearhbm.results.records import SweepResult, contact_regime
 from gearhbm.results.status import Status, check_on_failure
@@ -96,30 +96,30 @@ class IntegrationOptions:
 
     def __post_init__(self):
         if not (_is_num(self.rtol) and 0 < self.rtol <= 1e-3):
-            raise ConfigError("ni.rtol", self.rtol, "a number in (0, 1e-3]")
+            raise ArgumentError("rtol", self.rtol, "a number in (0, 1e-3]")
         if not (_is_num(self.atol) and self.atol > 0):
-            raise ConfigError("ni.atol", self.atol, "a number > 0")
+            raise ArgumentError("atol", self.atol, "a number > 0")
         if not (_is_int(self.transient_periods) and self.transient_periods >= 0):
-            raise ConfigError("ni.transient_periods", self.transient_periods, "an integer >= 0")
+            raise ArgumentError("transient_periods", self.transient_periods, "an integer >= 0")
         if not (_is_int(self.max_period) and 1 <= self.max_period <= 256):
-            raise ConfigError("ni.max_period", self.max_period, "an integer in [1, 256]")
+            raise ArgumentError("max_period", self.max_period, "an integer in [1, 256]")
         if not (_is_num(self.period_tol) and 0 < self.period_tol < 1):
-            raise ConfigError("ni.period_tol", self.period_tol, "a number in (0, 1)")
+            raise ArgumentError("period_tol", self.period_tol, "a number in (0, 1)")
         if not (_is_int(self.record_periods) and self.record_periods >= 1):
-            raise ConfigError("ni.record_periods", self.record_periods, "an integer >= 1")
+            raise ArgumentError("record_periods", self.record_periods, "an integer >= 1")
         if not (_is_int(self.harmonics) and self.harmonics >= 1):
-            raise ConfigError("ni.harmonics", self.harmonics, "an integer >= 1")
+            raise ArgumentError("harmonics", self.harmonics, "an integer >= 1")
         if not (_is_int(self.rms_harmonics) and self.rms_harmonics >= 1):
-            raise ConfigError("ni.rms_harmonics", self.rms_harmonics, "an integer >= 1")
+            raise ArgumentError("rms_harmonics", self.rms_harmonics, "an integer >= 1")
         # The DFT of an M-period window must resolve bin M * max(harmonics, rms_harmonics).
         q_min = 2 * max(self.harmonics, self.rms_harmonics) + 1
         if not (_is_int(self.samples_per_period) and self.samples_per_period >= q_min):
-            raise ConfigError("ni.samples_per_period", self.samples_per_period,
+            raise ArgumentError("samples_per_period", self.samples_per_period,
                               f"an integer >= 2 * max(harmonics, rms_harmonics) + 1 = {q_min}")
         if self.method not in _METHODS:
-            raise ConfigError("ni.method", self.method, f"one of {list(_METHODS)}")
+            raise ArgumentError("method", self.method, f"one of {list(_METHODS)}")
         if not (_is_int(self.max_steps) and self.max_steps >= 100):
-            raise ConfigError("ni.max_steps", self.max_steps, "an integer >= 100")
+            raise ArgumentError("max_steps", self.max_steps, "an integer >= 100")
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "IntegrationOptions":
@@ -128,7 +128,7 @@ class IntegrationOptions:
         names = [f.name for f in dataclasses.fields(cls)]
         for k in d:
             if k not in names:
-                raise ConfigError(f"ni.{k}", d[k], f"a known option: {', '.join(names)}")
+                raise ArgumentError(k, d[k], f"a known option: {', '.join(names)}")
         return cls(**d)
 
     def as_dict(self) -> dict:
