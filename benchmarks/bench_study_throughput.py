@@ -70,7 +70,8 @@ def per_case(d: Path, reuse: bool) -> float:
     t = []
     for c in cfg.cases:
         if not reuse:
-            hbm._CACHE.clear()
+            hbm.FUNCTION_CACHE.clear()
+            hbm.STEP_CACHE.clear()
             floquet.clear_cache()
         t0 = time.perf_counter()
         cases.compute_case(c.config.to_dict(), c.folder, c.name, c.label, c.config_hash())

@@ -4,6 +4,7 @@ import pytest
 
 import gearhbm
 from gearhbm import ConfigError, ContinuationError, ModelParams
+from gearhbm.errors import ArgumentError
 from gearhbm.numerics.continuation import ContinuationOptions, continuation
 from gearhbm.numerics.hbm import HarmonicBalance
 from gearhbm.model.equations import GearTrainModel
@@ -130,39 +131,39 @@ def test_casadi_correctors_give_the_same_branch(corrector):
 
 
 @pytest.mark.parametrize("kw,field", [
-    (dict(ds_max=-1.0), "continuation.ds_max"),
-    (dict(ds_min=0.0), "continuation.ds_min"),
-    (dict(ds=0.1, ds_max=0.05), "continuation.ds"),
-    (dict(ds=1e-8), "continuation.ds"),
-    (dict(ds_max=float("nan")), "continuation.ds_max"),
-    (dict(tol=0.0), "continuation.tol"),
-    (dict(tol=1e-2), "continuation.tol"),
-    (dict(max_angle=120.0), "continuation.max_angle"),
-    (dict(max_steps=0), "continuation.max_steps"),
-    (dict(max_steps=10.5), "continuation.max_steps"),
-    (dict(max_newton=True), "continuation.max_newton"),
-    (dict(corrector="secant"), "continuation.corrector"),
-    (dict(locate_tol=-1.0), "continuation.locate_tol"),
+    (dict(ds_max=-1.0), "ds_max"),
+    (dict(ds_min=0.0), "ds_min"),
+    (dict(ds=0.1, ds_max=0.05), "ds"),
+    (dict(ds=1e-8), "ds"),
+    (dict(ds_max=float("nan")), "ds_max"),
+    (dict(tol=0.0), "tol"),
+    (dict(tol=1e-2), "tol"),
+    (dict(max_angle=120.0), "max_angle"),
+    (dict(max_steps=0), "max_steps"),
+    (dict(max_steps=10.5), "max_steps"),
+    (dict(max_newton=True), "max_newton"),
+    (dict(corrector="secant"), "corrector"),
+    (dict(locate_tol=-1.0), "locate_tol"),
 ])
 def test_options_validation_names_the_field(kw, field):
-    with pytest.raises(ConfigError) as ei:
+    with pytest.raises(ArgumentError) as ei:
         ContinuationOptions(**kw)
-    assert ei.value.field == field
-    assert field in str(ei.value)
+    assert ei.value.field == field                 # the argument itself, no study section
+    assert str(ei.value).startswith(f"{field} = ") and not isinstance(ei.value, ConfigError)
 
 
 def test_argument_errors():
     hb = HarmonicBalance(GearTrainModel(single_pair(**CASES["forced"][0])), 3, 64)
-    with pytest.raises(ConfigError) as ei:
+    with pytest.raises(ArgumentError) as ei:
         continuation(hb, "Lambda", 0.5, 0.5)
-    assert ei.value.field == "continuation.stop"
-    with pytest.raises(ConfigError) as ei:
+    assert ei.value.field == "stop"
+    with pytest.raises(ArgumentError) as ei:
         continuation(hb, "Lambda", -0.5, 1.0)
-    assert ei.value.field == "continuation.start"
-    with pytest.raises(ConfigError) as ei:
+    assert ei.value.field == "start"
+    with pytest.raises(ArgumentError) as ei:
         continuation(hb, "f1", 0.1, 0.2)                    # no fixed Lambda given
-    assert ei.value.field == "continuation.Lambda"
-    with pytest.raises(ConfigError) as ei:
+    assert ei.value.field == "Lambda"
+    with pytest.raises(ArgumentError) as ei:
         continuation(hb, "Lamda", 0.5, 1.0, Lambda=1.0)
     assert ei.value.field == "parameter" and "Lambda" in str(ei.value)
 
@@ -212,12 +213,12 @@ def test_fused_step_is_the_bordered_newton_step(parameter):
     """One CasADi call gives r, J_y, the Newton step and the tangent of [J_y; t] (checked against
     the separate Jacobian and NumPy's solver), for Lambda (closed-form d r / d Lambda) and for
     another parameter (forward AD)."""
-    from gearhbm.numerics.continuation import _Problem
+    from gearhbm.numerics.correctors import BorderedSystem
     model = GearTrainModel(gearhbm.load_parameter_set(NAME))
     hb = HarmonicBalance(model, harmonics=3, time_points=64)
     sol = hb.solve(1.3)
     base, d = model.layout.path(parameter, model.P(1.3))
-    prob = _Problem(hb, base, d)
+    prob = BorderedSystem(hb, base, d)
     lam = 1.3 if parameter == "Lambda" else 0.3
     rng = np.random.default_rng(1)
     y = np.concatenate([sol.x, [lam]]) + 1e-3 * rng.standard_normal(hb.n + 1)

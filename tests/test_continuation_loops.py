@@ -4,7 +4,7 @@ import numpy as np
 
 import gearhbm
 from gearhbm.numerics import branch_switching as bs
-from gearhbm.numerics.continuation import ContinuationOptions, _passes_start, continuation
+from gearhbm.numerics.continuation import ContinuationOptions, passes_start, continuation
 from gearhbm.numerics.floquet import FloquetOptions
 from gearhbm.numerics.hbm import HarmonicBalance
 from gearhbm.model.params import ModelParams
@@ -28,13 +28,13 @@ def test_period2_loop_closes_once():
     assert np.linalg.norm(loop.x[-1] - loop.x[0]) < 0.2 * np.max(np.abs(loop.x))
 
 
-def test_passes_start_geometry():
+def testpasses_start_geometry():
     y0, t0 = np.array([0.0, 0.0]), np.array([1.0, 0.0])
     # a step through the start in the start direction, after going round
-    assert _passes_start(np.array([-0.1, 0.0]), np.array([0.1, 0.0]), y0, t0, t0, travelled=10.0)
+    assert passes_start(np.array([-0.1, 0.0]), np.array([0.1, 0.0]), y0, t0, t0, travelled=10.0)
     # the same step right after starting: not a loop yet
-    assert not _passes_start(np.array([-0.1, 0.0]), np.array([0.1, 0.0]), y0, t0, t0, travelled=0.5)
+    assert not passes_start(np.array([-0.1, 0.0]), np.array([0.1, 0.0]), y0, t0, t0, travelled=0.5)
     # passing through the start backwards (a turning branch): not a closed loop
-    assert not _passes_start(np.array([0.1, 0.0]), np.array([-0.1, 0.0]), y0, t0, -t0, travelled=10.0)
+    assert not passes_start(np.array([0.1, 0.0]), np.array([-0.1, 0.0]), y0, t0, -t0, travelled=10.0)
     # passing far from it
-    assert not _passes_start(np.array([-0.1, 1.0]), np.array([0.1, 1.0]), y0, t0, t0, travelled=10.0)
+    assert not passes_start(np.array([-0.1, 1.0]), np.array([0.1, 1.0]), y0, t0, t0, travelled=10.0)

@@ -7,6 +7,7 @@ from scipy.integrate import quad
 
 import gearhbm
 from gearhbm import ConfigError, GearTrainModel
+from gearhbm.errors import ArgumentError
 from gearhbm.study.config import loads_study
 from gearhbm.numerics.continuation import ContinuationOptions, continuation
 from gearhbm.numerics.crossing import dead_zone_gaps
@@ -94,10 +95,10 @@ def test_resolved_folds_are_single_and_converge_in_Q(model):
 
 def test_validation():
     smooth = GearTrainModel(gearhbm.load_parameter_set(NAME), smoothing=0.01)
-    with pytest.raises(ConfigError, match="hbm.aft"):
-        HarmonicBalance(smooth, 3, 128, aft="resolved")
-    with pytest.raises(ConfigError, match="hbm.aft"):
-        HarmonicBalance(smooth, 3, 128, aft="exact")
+    for aft in ("resolved", "exact"):            # the library names its own argument
+        with pytest.raises(ArgumentError) as info:
+            HarmonicBalance(smooth, 3, 128, aft=aft)
+        assert info.value.field == "aft" and not isinstance(info.value, ConfigError)
     base = ('[model]\npreset = "%s"\n[continuation]\nstart = 0.5\nstop = 0.9\n'
             '[hbm]\nharmonics = 3\ntime_points = 128\n' % NAME)
     assert loads_study(base + 'aft = "resolved"\n').hbm.aft == "resolved"

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 import gearhbm
-from gearhbm import ConfigError, ConvergenceError, ModelParams
+from gearhbm import ConvergenceError, ModelParams
+from gearhbm.errors import ArgumentError
 from gearhbm.numerics.continuation import ContinuationOptions, continuation
 from gearhbm.numerics.hbm import HarmonicBalance
 from gearhbm.numerics.integrate import IntegrationOptions, steady_state
@@ -250,37 +251,37 @@ def test_solve_failures(paper):
     bad = hb.initial_guess(hb.model.P(0.8)) + 0.5
     with pytest.raises(ConvergenceError):
         hb.solve(0.8, x0=bad, max_iter=0)
-    sol = hb.solve(0.8, x0=bad, max_iter=0, raise_on_failure=False)
-    assert not sol.success and sol.nit == 0 and sol.residual_norm > 1e-10
+    sol = hb.solve(0.8, x0=bad, max_iter=0, on_failure="record")
+    assert not sol.success and sol.status == "not_converged" and sol.nit == 0 and sol.residual_norm > 1e-10
     for Lambda in (0.0, -0.5, float("nan")):
-        with pytest.raises(ConfigError) as ei:
+        with pytest.raises(ArgumentError) as ei:
             hb.solve(Lambda)
         assert ei.value.field == "Lambda"
-    with pytest.raises(ConfigError):
+    with pytest.raises(ArgumentError):
         hb.solve()
     P = hb.model.P(0.8)
     P[0] = 0.0
-    with pytest.raises(ConfigError):
+    with pytest.raises(ArgumentError):
         hb.solve(P=P)
 
 
 def test_construction_errors(paper):
     model = GearTrainModel(paper)
-    with pytest.raises(ConfigError) as ei:
+    with pytest.raises(ArgumentError) as ei:
         HarmonicBalance(model, harmonics=3, time_points=6)
-    assert ei.value.field == "hbm.time_points"
-    with pytest.raises(ConfigError) as ei:
+    assert ei.value.field.split(".")[-1] == "time_points"
+    with pytest.raises(ArgumentError) as ei:
         HarmonicBalance(model, harmonics=0, time_points=64)
-    assert ei.value.field == "hbm.harmonics"
-    with pytest.raises(ConfigError) as ei:
+    assert ei.value.field.split(".")[-1] == "harmonics"
+    with pytest.raises(ArgumentError) as ei:
         HarmonicBalance(model, harmonics=3, time_points=64, period_multiple=0)
-    assert ei.value.field == "hbm.period_multiple"
-    with pytest.raises(ConfigError) as ei:
+    assert ei.value.field == "period_multiple"
+    with pytest.raises(ArgumentError) as ei:
         GearTrainModel(paper, smoothing=-1e-3)
-    assert ei.value.field == "hbm.smoothing"
+    assert ei.value.field.split(".")[-1] == "smoothing"
     # force harmonic 2 of Lambda with n = 3/2 sits at harmonic 4 of Lambda/2: R = 3 cannot hold it
     p = paper.replace(mesh_ratio=as_fraction("r", "3/2"), force_harmonics=[[[0, 0], [0.01, 0]], [[0, 0], [0, 0]]])
-    with pytest.raises(ConfigError) as ei:
+    with pytest.raises(ArgumentError) as ei:
         HarmonicBalance(GearTrainModel(p), harmonics=3, time_points=64)
-    assert ei.value.field == "hbm.harmonics"
+    assert ei.value.field == "harmonics"
     HarmonicBalance(GearTrainModel(p), harmonics=4, time_points=64)

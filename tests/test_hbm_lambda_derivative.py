@@ -18,7 +18,8 @@ def test_closed_form_lambda_derivative(ratio, m, eps):
     e = np.zeros(len(P))
     e[0] = 1.0
     _, _, closed = hb.jacobian(x, P, e)                 # takes the closed-form path
-    _, _, ad = hb._jac_call(x, P, e)                    # forward AD of the same residual
+    _, _, ad = hb.functions.jacobian(x, P, e)           # forward AD of the same residual
+    ad = np.asarray(ad).ravel()
     np.testing.assert_allclose(closed, ad, rtol=0, atol=1e-12 * max(1.0, np.max(np.abs(ad))))
     # and both equal central differences in Lambda
     h = 1e-6

@@ -148,17 +148,17 @@ class EvalCounter:
 
     def __init__(self, hb):
         self.hb = hb
-        self._r0, self._j0 = hb.n_residual, hb.n_jacobian
+        self._r0, self._j0 = hb.stats.residual, hb.stats.jacobian
         self.extra_residual = self.extra_jacobian = 0
         self.nlp_residual = self.nlp_jacobian = 0
 
     @property
     def residual(self) -> int:
-        return self.hb.n_residual - self._r0 + self.extra_residual
+        return self.hb.stats.residual - self._r0 + self.extra_residual
 
     @property
     def jacobian(self) -> int:
-        return self.hb.n_jacobian - self._j0 + self.extra_jacobian
+        return self.hb.stats.jacobian - self._j0 + self.extra_jacobian
 
     @property
     def total(self) -> int:
@@ -279,7 +279,7 @@ class DesignProblem:
         return np.asarray(y).ravel(), np.asarray(rms).ravel()
 
     def solve_point(self, d, Lambda, x0):
-        sol = self.hb.solve(P=self.P(d, Lambda), x0=x0, raise_on_failure=False)
+        sol = self.hb.solve(P=self.P(d, Lambda), x0=x0, on_failure="record")
         return sol.x if sol.success else None
 
     def solve_peak(self, d, row, x0, lam0, mu0=None, tol=1e-10, max_iter=30):

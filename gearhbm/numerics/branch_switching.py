@@ -115,7 +115,7 @@ def locate_doubling(model, x1, param: float, m1: int = 1, *, harmonics: int, tim
     cache = {}
 
     def solve(lam, x_start):
-        sol = hb1.solve(P=P(lam), x0=x_start, raise_on_failure=False)
+        sol = hb1.solve(P=P(lam), x0=x_start, on_failure="record")
         if not sol.success:
             raise ConvergenceError(f"period-{m1} solution at {parameter} = {lam:.6g}: {sol.message}")
         return sol.x

@@ -21,24 +21,27 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from gearhbm import fourier
-from gearhbm.errors import ConfigError, ConvergenceError
+from gearhbm import caches, fourier
+from gearhbm.errors import ArgumentError, ConvergenceError
 from gearhbm.model.clearance import dead_zone
-from gearhbm.numerics.crossing import dead_zone_gaps
 from gearhbm.model.equations import GearTrainModel
+from gearhbm.numerics.crossing import dead_zone_gaps
 from gearhbm.results.records import contact_regime, paper_rms
+from gearhbm.results.status import Status, check_on_failure
 
-_CACHE: dict = {}
+# Built CasADi Functions, shared by every HarmonicBalance of the same shape in this process.
+FUNCTION_CACHE = caches.register("hbm", {})
+STEP_CACHE = caches.register("hbm_bordered_step", {})
 AFT_RULES = ("sampled", "resolved")
 
 
 def check_aft(aft, smoothing: float) -> None:
-    """ConfigError unless `aft` is an AFT rule usable with this smoothing."""
+    """ArgumentError("aft", ...) unless `aft` is an AFT rule usable with this smoothing."""
     if aft not in AFT_RULES:
-        raise ConfigError("hbm.aft", aft, f"one of {', '.join(repr(a) for a in AFT_RULES)}")
+        raise ArgumentError("aft", aft, f"one of {', '.join(repr(a) for a in AFT_RULES)}")
     if aft == "resolved" and smoothing > 0:
-        raise ConfigError("hbm.aft", aft, "'sampled' when smoothing > 0 (the crossing correction "
-                                          "is for the kinks of the exact dead zone)")
+        raise ArgumentError("aft", aft, "'sampled' when smoothing > 0 (the crossing correction "
+                                        "is for the kinks of the exact dead zone)")
 
 
 @dataclass
@@ -51,9 +54,17 @@ class PeriodicSolution:
     harmonics: int
     residual_norm: float
     nit: int
-    success: bool
+    status: Status = Status.COMPLETED     # COMPLETED (converged) or NOT_CONVERGED
     message: str = ""
     stats: dict = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        return (f"PeriodicSolution(Lambda={self.Lambda:.6g}, n_mesh={self.n_mesh}, harmonics={self.harmonics}, "
+                f"residual_norm={self.residual_norm:.2e}, nit={self.nit}, status={self.status.value!r})")
+
+    @property
+    def success(self) -> bool:
+        return Status(self.status).success
 
     @property
     def Lambda(self) -> float:
@@ -72,7 +83,34 @@ class PeriodicSolution:
         return paper_rms(self.amplitudes(), n_harmonics)
 
 
-class _Evaluator:
+@dataclass(frozen=True)
+class HBFunctions:
+    """The built CasADi Functions of one harmonic-balance shape (see HarmonicBalance.functions).
+
+    residual(x, P) -> r; jacobian(x, P, dP) -> (r, J, (dr/dP) dP) by forward AD;
+    jacobian_P(x, P) -> dr/dP; jacobian_lambda(x, P) -> (r, J, dr/dLambda) in closed form;
+    symbolic: the (x, P, r) MX expressions, for building extended systems (NLP, rootfinder).
+    """
+
+    residual: ca.Function
+    jacobian: ca.Function
+    jacobian_P: ca.Function
+    jacobian_lambda: ca.Function
+    symbolic: tuple
+
+
+@dataclass
+class EvaluationStats:
+    """Evaluations made through one HarmonicBalance: what the optimizer reports as its cost.
+
+    A fused corrector step (bordered_step) counts as one Jacobian.
+    """
+
+    residual: int = 0
+    jacobian: int = 0
+
+
+class BufferedCall:
     """Calls a CasADi Function on preallocated arrays (a FunctionBuffer).
 
     Converting NumPy arguments to DM costs tens of microseconds per call, as much as evaluating
@@ -116,7 +154,7 @@ class HarmonicBalance:
                  period_multiple: int = 1, aft: str = "sampled"):
         fourier.check_sizes(harmonics, time_points)
         if not isinstance(period_multiple, (int, np.integer)) or period_multiple < 1:
-            raise ConfigError("hbm.period_multiple", period_multiple, "an integer >= 1")
+            raise ArgumentError("period_multiple", period_multiple, "an integer >= 1")
         check_aft(aft, model.smoothing)
         self.aft = aft
         self.model = model
@@ -125,25 +163,25 @@ class HarmonicBalance:
         self.q = sh.ratio_den
         needed = sh.n_force_harmonics * self.q * self.m
         if needed > self.R:
-            raise ConfigError("hbm.harmonics", harmonics,
+            raise ArgumentError("harmonics", harmonics,
                               f">= {needed} to carry the force harmonics (order {sh.n_force_harmonics} of Lambda)")
         self.n_mesh = sh.n_mesh
         self.nc = 2 * self.R + 1
         self.n = self.n_mesh * self.nc
-        key = (sh, self.R, self.Q, self.m, self.aft)
-        if key not in _CACHE:
-            _CACHE[key] = self._build()
-        self._f_res, self._f_jac, self._f_jac_p, self._f_jac_lam, self._sym = _CACHE[key]
+        self._key = (sh, self.R, self.Q, self.m, self.aft)
+        if self._key not in FUNCTION_CACHE:
+            FUNCTION_CACHE[self._key] = self._build()
+        self.functions: HBFunctions = FUNCTION_CACHE[self._key]
         self._E = fourier.synthesis_matrix(self.R, self.Q)
         m = model.layout.size
-        self._res_call = _Evaluator(self._f_res, [self.n, m], [self.n])
-        self._jac_call = _Evaluator(self._f_jac, [self.n, m, m], [self.n, self.n * self.n, self.n])
-        self._jac_lam_call = _Evaluator(self._f_jac_lam, [self.n, m], [self.n, self.n * self.n, self.n])
+        f = self.functions
+        self._res_call = BufferedCall(f.residual, [self.n, m], [self.n])
+        self._jac_call = BufferedCall(f.jacobian, [self.n, m, m], [self.n, self.n * self.n, self.n])
+        self._jac_lam_call = BufferedCall(f.jacobian_lambda, [self.n, m], [self.n, self.n * self.n, self.n])
+        self._step_calls = {}
         self._e_lambda = np.zeros(m)
         self._e_lambda[0] = 1.0
-        # Evaluations made through this instance (continuation's fused corrector steps count as
-        # Jacobians too): what the optimizer reports as its cost.
-        self.n_residual = self.n_jacobian = 0
+        self.stats = EvaluationStats()
 
     # --- construction ---------------------------------------------------------------------------
     def fundamental(self, Lambda):
@@ -231,7 +269,7 @@ class HarmonicBalance:
         f_jac_p = ca.Function("hb_jacobian_P", [x, P], [ca.jacobian(res, P)], ["x", "P"], ["JP"])
         f_jac_lam = ca.Function("hb_jacobian_Lambda", [x, P], [res, Jx, dres_dlam],
                                 ["x", "P"], ["r", "J", "dr_dLambda"])
-        return f_res, f_jac, f_jac_p, f_jac_lam, (x, P, res)
+        return HBFunctions(f_res, f_jac, f_jac_p, f_jac_lam, (x, P, res))
 
     def _mesh_stiffness(self, P, mesh, tau):
         """kappa_mesh at the sample angles tau of the fundamental, as a Q x 1 expression.
@@ -272,13 +310,17 @@ class HarmonicBalance:
 
     # --- evaluation -----------------------------------------------------------------------------
     def residual(self, x, P) -> np.ndarray:
-        self.n_residual += 1
+        self.stats.residual += 1
         return self._res_call(x, P)[0]
+
+    def along_lambda(self, dP) -> bool:
+        """True when the parameter direction dP is Lambda itself (closed-form d r / d Lambda)."""
+        return bool(dP[0] == 1.0 and np.array_equal(dP, self._e_lambda))
 
     def jacobian(self, x, P, dP=None):
         """Residual, d r/d x (exact) and, if dP is given, the directional derivative (d r/d P) dP."""
-        self.n_jacobian += 1
-        if dP is not None and dP[0] == 1.0 and np.array_equal(dP, self._e_lambda):
+        self.stats.jacobian += 1
+        if dP is not None and self.along_lambda(dP):
             r, J, jp = self._jac_lam_call(x, P)       # continuation in Lambda: closed form
         else:
             r, J, jp = self._jac_call(x, P, self._zero_dP if dP is None else dP)
@@ -290,12 +332,55 @@ class HarmonicBalance:
         return np.zeros(self.model.layout.size)
 
     def jacobian_P(self, x, P) -> np.ndarray:
-        return np.asarray(self._f_jac_p(x, P))
+        return np.asarray(self.functions.jacobian_P(x, P))
 
     @property
     def symbolic(self):
-        """(x, P, residual) SX expressions, for building extended systems (continuation, NLP)."""
-        return self._sym
+        """(x, P, residual) MX expressions, for building extended systems (continuation, NLP)."""
+        return self.functions.symbolic
+
+    def bordered_step(self, y, t, y_pred, base, direction):
+        """One Newton iterate of the pseudo-arclength system in a single CasADi call.
+
+        y = [x, lam] with P = base + lam * direction. Returns (|r|_inf, t.(y - y_pred), sol, J_y):
+        sol[:n+1] solves [J_y; t] dy = -[r; arc], sol[n+1:] solves [J_y; t] z = e_last, and J_y
+        = [J_x, dr/dlam] is column-major (n * (n+1) values). Doing the bordered solve inside the
+        Function saves the NumPy stacking and solver overhead, which was as large as the
+        Jacobian evaluation itself on small systems. Counts as one Jacobian.
+        """
+        along = self.along_lambda(direction)
+        call = self._step_calls.get(along)
+        if call is None:
+            n, m = self.n, self.model.layout.size
+            call = BufferedCall(self.bordered_step_function(along), [n + 1, n + 1, n + 1, m, m],
+                                [1, 1, 2 * (n + 1), n * (n + 1)])
+            self._step_calls[along] = call
+        self.stats.jacobian += 1
+        return call(y, t, y_pred, base, direction)
+
+    def bordered_step_function(self, along_lambda: bool) -> ca.Function:
+        """The CasADi Function behind bordered_step (built once per shape and process)."""
+        key = self._key + (bool(along_lambda),)
+        f = STEP_CACHE.get(key)
+        if f is not None:
+            return f
+        n, m = self.n, self.model.layout.size
+        y, t, yp = (ca.MX.sym(nm, n + 1) for nm in ("y", "t", "yp"))
+        base, d = ca.MX.sym("base", m), ca.MX.sym("dir", m)
+        P = base + y[n] * d
+        if along_lambda:      # d r / d Lambda in closed form
+            r, Jx, jl = self.functions.jacobian_lambda(y[:n], P)
+        else:
+            r, Jx, jl = self.functions.jacobian(y[:n], P, d)
+        Jy = ca.horzcat(Jx, jl)
+        arc = ca.dot(t, y - yp)
+        rhs = ca.horzcat(-ca.vertcat(r, arc), ca.vertcat(ca.DM.zeros(n), 1.0))
+        # CasADi's own dense QR: always available (no plugin to load) and stable near folds.
+        sol = ca.solve(ca.vertcat(Jy, t.T), rhs, "qr")
+        f = ca.Function("hb_corrector_step", [y, t, yp, base, d],
+                        [ca.norm_inf(r), arc, ca.vec(sol), Jy])
+        STEP_CACHE[key] = f
+        return f
 
     def samples(self, x) -> np.ndarray:
         """p_l at the Q AFT sample times, shape (L, Q)."""
@@ -343,15 +428,20 @@ class HarmonicBalance:
 
     # --- one solve ------------------------------------------------------------------------------
     def solve(self, Lambda: float | None = None, x0=None, P=None, *, tol: float = 1e-10,
-              max_iter: int = 50, raise_on_failure: bool = True) -> PeriodicSolution:
-        """Newton solve of the HB equations at fixed parameters (damped, exact AD Jacobian)."""
+              max_iter: int = 50, on_failure: str = "raise") -> PeriodicSolution:
+        """Newton solve of the HB equations at fixed parameters (damped, exact AD Jacobian).
+
+        on_failure: "raise" a ConvergenceError when Newton misses ``tol``, or "record" it in the
+        returned solution's ``status`` (NOT_CONVERGED) and ``message``.
+        """
+        check_on_failure(on_failure)
         if P is None:
             if Lambda is None:
-                raise ConfigError("Lambda", Lambda, "a mesh frequency > 0 (or a parameter vector P)")
+                raise ArgumentError("Lambda", Lambda, "a mesh frequency > 0 (or a parameter vector P)")
             P = self.model.P(Lambda)
         P = np.asarray(P, dtype=float)
         if not P[0] > 0:
-            raise ConfigError("Lambda", float(P[0]), "> 0")
+            raise ArgumentError("Lambda", float(P[0]), "> 0")
         x = self.initial_guess(P) if x0 is None else np.array(x0, dtype=float)
         r, J = self.jacobian(x, P)
         nr = float(np.linalg.norm(r, np.inf))
@@ -376,7 +466,7 @@ class HarmonicBalance:
         ok = bool(np.isfinite(nr) and nr <= tol and np.all(np.isfinite(x)))
         msg = "converged" if ok else f"Newton stopped after {it} iterations with residual {nr:.3e} > tol {tol:.1e}"
         sol = PeriodicSolution(x=x, P=P, n_mesh=self.n_mesh, harmonics=self.R, residual_norm=nr,
-                               nit=it, success=ok, message=msg)
-        if not ok and raise_on_failure:
+                               nit=it, status=Status.COMPLETED if ok else Status.NOT_CONVERGED, message=msg)
+        if not ok and on_failure == "raise":
             raise ConvergenceError(f"harmonic balance at Lambda = {P[0]:.6g}: {msg}")
         return sol

@@ -14,6 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from gearhbm import fourier
+from gearhbm.results.status import Status
+
+# Labels of the contact-regime codes 0, 1, 2 of contact_regime (tables, summaries, figures).
 CONTACT_LABELS = ("no_impact", "single_sided", "double_sided")
 
 
@@ -55,6 +58,11 @@ class SpecialPoint:
     multiplier: complex | None = None
     located: bool = True      # False when only bracketed, not refined
 
+    def __repr__(self) -> str:
+        mu = "" if self.multiplier is None else f", multiplier={complex(self.multiplier):.4g}"
+        return (f"SpecialPoint({self.kind}, param={self.param:.6g}, index={self.index}{mu}"
+                f"{'' if self.located else ', bracketed only'})")
+
     def as_row(self, pname: str, n_mesh: int) -> dict:
         row = {"kind": self.kind, pname: self.param}
         for i in range(n_mesh):
@@ -84,12 +92,32 @@ class Branch:
     n_newton: np.ndarray | None = None
     ds: np.ndarray | None = None
     special_points: list = field(default_factory=list)
-    status: str = "completed"
+    status: Status = Status.COMPLETED    # how the continuation ended (see results.status)
     message: str = ""
     meta: dict = field(default_factory=dict)
 
+    def __post_init__(self):
+        self.status = Status(self.status)    # plain strings (files, older callers) become Status
+
     def __len__(self):
         return len(self.param)
+
+    @property
+    def success(self) -> bool:
+        """The branch covers what was asked (the range, or a closed loop)."""
+        return self.status.success
+
+    def __repr__(self) -> str:
+        n = len(self)
+        rng = f"{float(np.min(self.param)):.6g}..{float(np.max(self.param)):.6g}" if n else "empty"
+        kinds = {}
+        for s in self.special_points:
+            kinds[s.kind] = kinds.get(s.kind, 0) + 1
+        sp = ", ".join(f"{k} x{v}" for k, v in kinds.items()) or "none"
+        m = f", m={self.period_multiple}" if self.period_multiple != 1 else ""
+        return (f"Branch({n} points, {self.parameter} {rng}, n_mesh={self.n_mesh}, R={self.harmonics}{m}, "
+                f"stability={'yes' if self.stable is not None else 'no'}, special points: {sp}, "
+                f"status={self.status.value!r})")
 
     def coefficients(self) -> np.ndarray:
         """(N, L, 2R+1)."""
@@ -149,7 +177,7 @@ class Branch:
                   "n_newton": self.n_newton, "ds": self.ds}
         meta = {"parameter": self.parameter, "n_mesh": self.n_mesh, "harmonics": self.harmonics,
                 "period_multiple": self.period_multiple, "ratio_den": self.ratio_den,
-                "status": self.status, "message": self.message,
+                "status": self.status.value, "message": self.message,
                 # wall time differs from run to run: kept in memory, not in the file, so that a
                 # rerun writes the same bytes
                 "meta": {k: v for k, v in self.meta.items() if k != "wall_time"},
@@ -211,6 +239,13 @@ class SweepResult:
     meta: dict = field(default_factory=dict)
 
     _ARRAYS = ("Lambda", "rms", "mean", "period", "amplitudes", "contact", "final_state", "coefficients")
+
+    def __repr__(self) -> str:
+        lam = np.asarray(self.Lambda)
+        rng = f"{float(lam.min()):.6g}..{float(lam.max()):.6g}" if lam.size else "empty"
+        periods = sorted({int(p) for p in np.asarray(self.period).ravel()})
+        return (f"SweepResult({self.direction}, {lam.size} points, Lambda {rng}, "
+                f"n_mesh={np.shape(self.rms)[1] if np.ndim(self.rms) == 2 else '?'}, periods {periods})")
 
     def save(self, path) -> None:
         """Arrays to ``path.npz`` (deterministic bytes), direction and status to ``path.json``."""

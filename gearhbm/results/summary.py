@@ -12,8 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from gearhbm.io import read_csv
-
-REGIMES = ("no_impact", "single_sided", "double_sided")
+from gearhbm.results.records import CONTACT_LABELS
 
 
 def _num(v) -> float:
@@ -137,7 +136,7 @@ def _peak(branch: dict, col: str, parameter: str, mask) -> tuple:
 
 def _regimes(contact, mask) -> str:
     met = set(np.asarray(contact, dtype=object)[mask].tolist())
-    return ";".join(r for r in REGIMES if r in met)
+    return ";".join(r for r in CONTACT_LABELS if r in met)
 
 
 def branch_summary(branch: dict, special: dict, parameter: str = "Lambda", n_mesh: int = 2) -> dict:

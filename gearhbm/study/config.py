@@ -24,7 +24,7 @@ import numpy as np
 
 from gearhbm.model import parameter_sets
 from gearhbm.validation import is_number as _is_number
-from gearhbm.errors import ConfigError
+from gearhbm.errors import ArgumentError, ConfigError
 from gearhbm.model.gears import CONVENTIONS, GearData
 from gearhbm.model.params import ModelParams, as_fraction
 
@@ -452,7 +452,10 @@ class HbmSection:
         Q = _integer("hbm.time_points", d.get("time_points", cls.time_points), ge=2 * R + 1)
         smoothing = _number("hbm.smoothing", d.get("smoothing", cls.smoothing), ge=0)
         aft = _string("hbm.aft", d.get("aft", cls.aft), AFT_RULES)   # with a did-you-mean hint
-        check_aft(aft, smoothing)
+        try:
+            check_aft(aft, smoothing)
+        except ArgumentError as err:           # the library names its argument: add the section
+            raise err.prefixed("hbm") from None
         return cls(harmonics=R, time_points=Q, smoothing=smoothing,
                    rms_harmonics=_integer("hbm.rms_harmonics", d.get("rms_harmonics", cls.rms_harmonics), ge=1),
                    period_multiple=_integer("hbm.period_multiple", d.get("period_multiple", 1), ge=1),
@@ -526,7 +529,7 @@ def _options(section: str, d: dict, overrides: dict | None = None) -> dict:
     cls = _option_class(section)
     try:
         obj = cls(**values)
-    except ConfigError as err:
+    except ArgumentError as err:
         # Library classes name fields "stability.x" or plain "x": report the study-file name.
         raise _rename(err, {k: f"{section}.{k}" for k in fields}) from None
     except (TypeError, ValueError) as err:

@@ -57,7 +57,7 @@ def compare_periodic_with_ni(model, branches, sweeps, harmonics, time_points, rm
                         solvers[key] = (HarmonicBalance(model, b.harmonics, time_points * m // 2, period_multiple=m),
                                         Floquet(model, b.harmonics, period_multiple=m))
                     hb, fl = solvers[key]
-                    sol = hb.solve(L, x0=b.x[i], raise_on_failure=False)
+                    sol = hb.solve(L, x0=b.x[i], on_failure="record")
                     if not sol.success or sh.subharmonic_norm(sol.x, model.n_mesh, m) < 1e-4:
                         continue
                     rms = sh.period_rms(sol.x, model.n_mesh, m, rms_harmonics)
