@@ -30,4 +30,9 @@ class ConvergenceError(GearHBMError, RuntimeError):
 
 
 class ContinuationError(GearHBMError, RuntimeError):
-    """A branch could not be started or continued."""
+    """A branch could not be started or continued, or was refused; ``.branch`` holds what was
+    traced when there is something to keep (else None)."""
+
+    def __init__(self, message: str, branch=None):
+        super().__init__(message)
+        self.branch = branch

@@ -39,6 +39,12 @@ from gearhbm.results.records import Branch
 from gearhbm.results.status import Status
 
 CORRECTORS = ("newton", "rootfinder", "ipopt")
+# Acceptance of a corrected point: within MAX_CORRECTION * ds of its predictor (a corrector that
+# lands farther has left the branch for another intersection of the arclength plane; Newton
+# stays below 1.0 on the Fig. 2 branch). Consecutive points are then at most sqrt(1 + 2^2) ds
+# apart; check_spacing fails a branch whose points are farther apart than MAX_SPACING * ds.
+MAX_CORRECTION = 2.0
+MAX_SPACING = 2.5
 
 
 @dataclass(frozen=True)
@@ -51,8 +57,11 @@ class ContinuationOptions:
     max_newton : iterations per corrector call; newton_fast / newton_slow: iteration counts
         below/above which the step grows/shrinks.
     max_angle : largest angle (degrees) between consecutive tangents before a step is rejected.
-    corrector : "newton" (damped Newton on the CasADi residual and Jacobian), "rootfinder"
-        (casadi.rootfinder, Newton plugin) or "ipopt" (casadi.nlpsol).
+    corrector : "newton" (Newton on the fused CasADi step: the default and the fastest),
+        "rootfinder" (casadi.rootfinder, Newton plugin) or "ipopt" (casadi.nlpsol, the square
+        system as a feasibility problem): cross-checks that solve the same bordered system with
+        the same budget, step control and acceptance, 5-20x slower on the Fig. 2 branch
+        (benchmarks/README.md).
     locate : refine special points (regula falsi) instead of only bracketing them.
     locate_tol : width of the final bracket on the arclength (so x is located too, not only lam).
     """
@@ -177,6 +186,9 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
                 angle = math.degrees(math.acos(min(1.0, abs(float(t_new @ t)))))
                 if angle > opts.max_angle and ds > 16 * opts.ds_min:
                     raise ConvergenceError(f"tangent turned by {angle:.0f} degrees")
+                jump = float(np.linalg.norm(y_new - y_pred))
+                if jump > MAX_CORRECTION * ds:
+                    raise ConvergenceError(f"corrected point {jump / ds:.1f} steps from its predictor")
             except (ConvergenceError, np.linalg.LinAlgError) as err:
                 ds *= 0.5
                 if ds < opts.ds_min:
@@ -224,7 +236,31 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
         br = rows.branch(parameter, special, Status.INTERRUPTED, "interrupted by the user", t0)
         raise ContinuationInterrupted(br) from None
     special += rows.finish(correct, opts)
-    return rows.branch(parameter, special, status, message, t0)
+    branch = rows.branch(parameter, special, status, message, t0)
+    check_spacing(branch)
+    return branch
+
+
+def check_spacing(branch: Branch, factor: float = MAX_SPACING) -> None:
+    """Raise ContinuationError if two consecutive points are farther apart than the step allows.
+
+    Row k was reached with the arclength step ``branch.ds[k]``; the acceptance test keeps every
+    corrected point within MAX_CORRECTION steps of its predictor, so a larger gap (in the scaled
+    (x, lam) space of the continuation) means a corrector jumped to another branch: the branch
+    must not be reported as traced. The error carries the branch as ``.branch``.
+    """
+    if branch.ds is None or len(branch) < 2:
+        return
+    Y = np.column_stack([branch.x, branch.param])
+    gap = np.linalg.norm(np.diff(Y, axis=0), axis=1)
+    ds = np.asarray(branch.ds, dtype=float)[1:]
+    bad = np.flatnonzero(gap > factor * ds)
+    if len(bad):
+        k = int(bad[np.argmax(gap[bad] / ds[bad])])
+        raise ContinuationError(
+            f"points {k} and {k + 1} ({branch.parameter} = {branch.param[k]:.6g}, {branch.param[k + 1]:.6g}) "
+            f"are {gap[k]:.3g} apart, {gap[k] / ds[k]:.1f} times their step ds = {ds[k]:.3g} "
+            f"(at most {factor:g}): the corrector left the branch ({len(bad)} such gaps)", branch)
 
 
 def passes_start(y_a, y_b, y_first, t_first, t_b, travelled) -> bool:

@@ -6,8 +6,16 @@ the same square system from the predictor y_pred on the tangent t:
     r(x, P(lam)) = 0,    t . (y - y_pred) = 0,
 
 and returns (y, J_y, unit tangent at y oriented like t, iterations) or raises ConvergenceError.
-The continuation driver applies the same acceptance tests (tangent angle, distance to the
-predictor) to all of them.
+Every corrector gets the same iteration budget (max_newton) and the same convergence test
+(|r|_inf <= tol and |t . (y - y_pred)| <= tol); the continuation driver applies the same
+acceptance tests (tangent angle, distance to the predictor) and step control to all of them.
+
+* "newton": plain (undamped) Newton on the fused CasADi step (residual, Jacobian and the
+  bordered QR solve in one call). The default: the fastest.
+* "rootfinder": casadi.rootfinder (its Newton plugin) on the same system; a cross-check that
+  uses CasADi's own Newton and linear solver.
+* "ipopt": casadi.nlpsol("ipopt") on the same square system as a feasibility problem (zero
+  objective, no NLP scaling); a cross-check through the solver the design NLPs use.
 """
 from __future__ import annotations
 
@@ -78,7 +86,7 @@ def newton(system: BorderedSystem, y0, t, y_pred, opts):
         history.append(nr)
         if it >= 3 and nr > 0.5 * history[-3]:
             break  # not converging: a smaller step is cheaper than more iterations
-        if nr <= opts.tol and abs(arc) <= max(opts.tol, 1e-12):
+        if converged(nr, arc, opts):
             return y, J, unit(z), it
         if it == opts.max_newton or not math.isfinite(float(dy.sum())):
             break   # iteration limit, or a singular bordered matrix
@@ -103,8 +111,25 @@ def land(system: BorderedSystem, y, y_over, target, opts):
     return newton(system, yp, e, yp, opts)[0]
 
 
+def converged(nr: float, arc: float, opts) -> bool:
+    """The convergence test of every corrector: HB residual and arclength condition met."""
+    return nr <= opts.tol and abs(arc) <= max(opts.tol, 1e-12)
+
+
 class CasadiCorrector:
-    """casadi.rootfinder or nlpsol(ipopt) on the same bordered system (built once per branch)."""
+    """casadi.rootfinder or nlpsol(ipopt) on the same bordered system (built once per branch).
+
+    IPOPT gets the square system [r; t.(y - y_pred)] = 0 as equality constraints with a zero
+    objective: every point of the constraint set is then a KKT point and IPOPT's primal step is
+    the Newton step of the bordered system. An objective such as the distance to the predictor
+    does not select the nearest solution (all feasible points are KKT points); it only steers
+    the filter line search, which then refused full Newton steps, and with a budget of hundreds
+    of iterations IPOPT wandered across the mode-1 fold of Fig. 2 onto the other branch (issue 16).
+    So: zero objective, the Newton iteration budget, and the residual tolerance as IPOPT's
+    constraint-violation tolerance on the unscaled system. The primal step of a square system
+    (-A^-1 c from the KKT rows A dy = -c) does not depend on the Lagrangian's Hessian, so a
+    limited-memory one replaces the exact one (same points, about 1.5x cheaper).
+    """
 
     def __init__(self, system: BorderedSystem, kind: str, opts):
         import casadi as ca
@@ -121,14 +146,16 @@ class CasadiCorrector:
         if kind == "rootfinder":
             g = ca.Function("aug", [y, par], [eqs])
             self.solver = ca.rootfinder("corrector", "newton", g,
-                                        {"abstol": opts.tol * 1e-2, "max_iter": opts.max_newton,
+                                        {"abstol": opts.tol, "max_iter": opts.max_newton,
                                          "error_on_fail": False})
         else:
-            nlp = {"x": y, "p": par, "f": 0.5 * ca.sumsqr(y - yp), "g": eqs}
+            nlp = {"x": y, "p": par, "f": 0, "g": eqs}
             self.solver = ca.nlpsol("corrector", "ipopt", nlp,
-                                    {"ipopt.print_level": 0, "print_time": False,
-                                     "ipopt.tol": opts.tol * 1e-2, "ipopt.max_iter": 50 * opts.max_newton,
-                                     "ipopt.sb": "yes"})
+                                    {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                                     "ipopt.max_iter": opts.max_newton,
+                                     "ipopt.hessian_approximation": "limited-memory",
+                                     "ipopt.nlp_scaling_method": "none",
+                                     "ipopt.constr_viol_tol": opts.tol, "ipopt.tol": 1e-8})
 
     def __call__(self, y0, t, y_pred):
         par = np.concatenate([self.system.base, self.system.dir, y_pred, t])
@@ -138,11 +165,11 @@ class CasadiCorrector:
             sol = self.solver(x0=y0, p=par, lbg=0, ubg=0)
             y = np.asarray(sol["x"]).ravel()
         it = int(self.solver.stats().get("iter_count", 0))
-        # Never trust the success flag alone (casadi issue 3737): re-check the residual.
+        # Never trust the success flag alone (casadi issue 3737): re-check with Newton's test.
         r, J = self.system.eval(y)
-        if not (np.all(np.isfinite(y)) and np.max(np.abs(r)) <= 10 * self.opts.tol
-                and abs(t @ (y - y_pred)) <= 1e-8):
-            raise ConvergenceError(f"{self.kind} corrector: residual {np.max(np.abs(r)):.2e}")
+        nr = float(np.max(np.abs(r))) if np.all(np.isfinite(y)) else math.inf
+        if not (math.isfinite(nr) and converged(nr, float(t @ (y - y_pred)), self.opts)):
+            raise ConvergenceError(f"{self.kind} corrector: residual {nr:.2e} after {it} iterations")
         return y, J, unit_tangent_of(J, t), it
 
 
