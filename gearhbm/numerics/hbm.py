@@ -148,6 +148,13 @@ class HarmonicBalance:
         crossing correction of ``gearhbm.crossing``: the samples' clearance is corrected on the
         intervals where the orbit crosses +-b, which makes the residual smooth; exact dead zone
         only).
+
+    Attributes
+    ----------
+    functions : HBFunctions, the built CasADi Functions (shared by every instance of the same
+        shape; cached in the "hbm" registry of ``gearhbm.caches``).
+    stats : EvaluationStats, the residual and Jacobian evaluations made through this instance
+        (``residual``, ``jacobian``, ``bordered_step``).
     """
 
     def __init__(self, model: GearTrainModel, harmonics: int = 3, time_points: int = 512,
