@@ -4,7 +4,10 @@ y = [x, lam]. Predictor: y + ds t along the unit tangent t of the branch. Correc
     r(x, P(lam)) = 0,   t . (y - y_pred) = 0,
 which stays regular at folds, so turning points are passed without switching the control
 parameter (the paper's Eq. 14o). The step adapts to the Newton iteration count and to the angle
-between successive tangents. Along the branch three test functions are watched:
+between successive tangents; a corrected point farther than 2 ds from its predictor is refused
+(whatever the corrector: it has jumped to another intersection of the arclength plane), and a
+finished branch is checked for gaps (check_spacing). Along the branch three test functions are
+watched:
 
 * fold: the lam-component of the tangent changes sign;
 * branch point: det([J_y; t^T]) changes sign (it does not at a fold);
