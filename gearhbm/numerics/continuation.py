@@ -189,8 +189,10 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
                 angle = math.degrees(math.acos(min(1.0, abs(float(t_new @ t)))))
                 if angle > opts.max_angle and ds > 16 * opts.ds_min:
                     raise ConvergenceError(f"tangent turned by {angle:.0f} degrees")
+                # A given start tangent (branch switching) is a direction guess, not the branch's
+                # tangent: its first corrector may travel (up to 2.7 ds measured on Fig. 12).
                 jump = float(np.linalg.norm(y_new - y_pred))
-                if jump > MAX_CORRECTION * ds:
+                if jump > MAX_CORRECTION * ds and (tangent is None or rows.n > 1):
                     raise ConvergenceError(f"corrected point {jump / ds:.1f} steps from its predictor")
             except (ConvergenceError, np.linalg.LinAlgError) as err:
                 ds *= 0.5
@@ -240,28 +242,31 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
         raise ContinuationInterrupted(br) from None
     special += rows.finish(correct, opts)
     branch = rows.branch(parameter, special, status, message, t0)
-    check_spacing(branch)
+    check_spacing(branch, first=0 if tangent is None else 1)
     return branch
 
 
-def check_spacing(branch: Branch, factor: float = MAX_SPACING) -> None:
+def check_spacing(branch: Branch, factor: float = MAX_SPACING, first: int = 0) -> None:
     """Raise ContinuationError if two consecutive points are farther apart than the step allows.
 
     Row k was reached with the arclength step ``branch.ds[k]``; the acceptance test keeps every
     corrected point within MAX_CORRECTION steps of its predictor, so a larger gap (in the scaled
     (x, lam) space of the continuation) means a corrector jumped to another branch: the branch
-    must not be reported as traced. The error carries the branch as ``.branch``.
+    must not be reported as traced. The error carries the branch as ``.branch``. ``first``: the
+    gaps before row ``first`` are not checked (the first step of a branch started along a given
+    direction, which is a guess, not the tangent).
     """
-    if branch.ds is None or len(branch) < 2:
+    if branch.ds is None or len(branch) < first + 2:
         return
-    Y = np.column_stack([branch.x, branch.param])
+    Y = np.column_stack([branch.x, branch.param])[first:]
     gap = np.linalg.norm(np.diff(Y, axis=0), axis=1)
-    ds = np.asarray(branch.ds, dtype=float)[1:]
+    ds = np.asarray(branch.ds, dtype=float)[first + 1:]
     bad = np.flatnonzero(gap > factor * ds)
     if len(bad):
         k = int(bad[np.argmax(gap[bad] / ds[bad])])
+        a = first + k                                   # row index in the branch
         raise ContinuationError(
-            f"points {k} and {k + 1} ({branch.parameter} = {branch.param[k]:.6g}, {branch.param[k + 1]:.6g}) "
+            f"points {a} and {a + 1} ({branch.parameter} = {branch.param[a]:.6g}, {branch.param[a + 1]:.6g}) "
             f"are {gap[k]:.3g} apart, {gap[k] / ds[k]:.1f} times their step ds = {ds[k]:.3g} "
             f"(at most {factor:g}): the corrector left the branch ({len(bad)} such gaps)", branch)
 
