@@ -6,6 +6,7 @@
     gearhbm verify DIR [--rtol 1e-6]
     gearhbm list [--studies DIR]
     gearhbm optimize DIR [--force] [--quiet]
+    gearhbm cache info|clear [--json]
 
 Exit codes: 0 success, 1 a stage failed or verification found differences, 2 invalid input
 (a bad study file: one line on stderr naming the field, nothing written), 130 interrupted.
@@ -203,6 +204,26 @@ def _cmd_optimize(args) -> int:
     return cli_optimize(args.directory, force=args.force, quiet=args.quiet)
 
 
+def _cmd_cache(args) -> int:
+    """``gearhbm cache info`` / ``gearhbm cache clear``: the persistent compiled-function cache."""
+    from gearhbm import compiled
+    if args.action == "clear":
+        n = compiled.clear()
+        print(f"removed {n} files from {compiled.cache_dir()}")
+        return EXIT_OK
+    d = compiled.info()
+    if args.json:
+        print(json.dumps(d, indent=1))
+        return EXIT_OK
+    print(f"directory  {d['directory']}{'' if d['enabled'] else '  (disabled: GEARHBM_CACHE=off)'}")
+    print(f"entries    {d['entries']} ({d['bytes'] / 1e6:.1f} MB)")
+    for name, n in sorted(d["functions"].items()):
+        print(f"  {name:20s} {n}")
+    print(f"compiler   {d['compiler'] or 'none found'}")
+    print(f"casadi     {d['casadi']}, gearhbm {d['gearhbm']}")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="gearhbm", description="Nonlinear dynamics of two-mesh gear trains: "
                                 "harmonic balance, continuation, Floquet stability and NI studies.")
@@ -243,6 +264,11 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--force", action="store_true", help="rerun starts already recorded with this config")
     o.add_argument("--quiet", action="store_true")
     o.set_defaults(func=_cmd_optimize)
+
+    ch = sub.add_parser("cache", help="the persistent cache of compiled functions (info, clear)")
+    ch.add_argument("action", choices=("info", "clear"))
+    ch.add_argument("--json", action="store_true", help="print info as JSON")
+    ch.set_defaults(func=_cmd_cache)
 
     ls = sub.add_parser("list", help="presets and the studies under ./studies")
     ls.add_argument("--studies", default="studies", help="folder holding study folders (default ./studies)")

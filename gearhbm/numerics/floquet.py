@@ -21,7 +21,10 @@ Lambda or of any other parameter never rebuilds anything), kept in the "floquet"
     T, so the orbit and its derivative at the stages are constant matrices times x, and the
     stiffness at the stages is a constant table times coefficients from P: no trigonometry runs
     per call. Blocks of 8 steps (their stage slopes, then the steps) are one SX function, stepped
-    with ``mapaccum`` and JIT-compiled. g' comes from the model's clearance expression: its CasADi
+    with ``mapaccum``; one function per refinement level, compiled to a shared library when that
+    pays and kept in the persistent cache of :mod:`gearhbm.compiled` (see
+    :class:`gearhbm.numerics.monodromy.Kernel`: interpreted until its calls have cost one
+    compile, loaded at once when cached; every batch size is a ``map`` of the same function). g' comes from the model's clearance expression: its CasADi
     derivative at the stage ("sample"), or its mean over the stage's share of the step
     ("average", the default for the exact dead zone). Averaging resolves where p crosses +-b
     inside a step: the error falls as O(h^2) instead of O(h), and M becomes a continuous
@@ -36,13 +39,14 @@ Lambda or of any other parameter never rebuilds anything), kept in the "floquet"
 
 Measured on the paper preset, R = 3, two meshes, an orbit crossing both clearances (see
 ``benchmarks/bench_floquet.py``): cvodes ~1.2 ms per monodromy; rk4 512 steps JIT ~0.065 ms
-(~0.09 ms for analyse, eigenvalues included; 0.6-1 s compile once per shape and process),
-interpreted ~0.7 ms; relative error of M 4e-6 against a tight cvodes reference.
+(~0.09 ms for analyse, eigenvalues included; 0.6-1 s compile once per shape, then a 0.1 ms
+load from the persistent cache in every later process), interpreted ~0.7 ms; relative error of M 4e-6 against a tight cvodes reference.
 """
 from __future__ import annotations
 
 import math
 import os
+import time
 from dataclasses import replace
 
 import casadi as ca
@@ -101,7 +105,11 @@ class Floquet:
         self.n_x = self.n_mesh * (2 * self.R + 1)
         self.slope = options.resolved_slope(model.smoothing) if options.method == "rk4" else None
         key = monodromy.cache_key(self.shape, self.R, self.m, options, self.slope)
-        self.function = monodromy.monodromy_function(self.shape, self.R, self.m, options, self.slope)
+        self._cvodes = None if options.method == "rk4" else \
+            monodromy.monodromy_function(self.shape, self.R, self.m, options, self.slope)
+        self._kernels: dict = {}
+        if options.method == "rk4":
+            self._kernel(0)
         self.build_seconds = monodromy.BUILD_SECONDS.get(key, 0.0)
         # Calls go through a FunctionBuffer on preallocated arrays: ~30 us less per call than
         # converting NumPy arguments, which is a sizeable part of a 0.1 ms evaluation.
@@ -111,29 +119,49 @@ class Floquet:
         self._Mb = np.zeros(n2 * n2)
         self._buffers: dict = {}
         self._wmax: dict = {}
-        self._eval = self._buffer(0)
         self._maps: dict = {}
         s = self.layout.split(np.arange(self.layout.size))
         self._c_diag = np.array([int(s["C"][i][i]) for i in range(self.n_mesh)])
 
+    @property
+    def function(self) -> ca.Function:
+        """The (x, P) -> M function now used at refinement level 0 (rk4: interpreted until
+        compiling pays, see :class:`gearhbm.numerics.monodromy.Kernel`)."""
+        return self._cvodes if self._cvodes is not None else self._kernel(0).function
+
+    def _kernel(self, level: int):
+        """The shared RK4 kernel with steps * 2**level steps per mesh cycle."""
+        k = self._kernels.get(level)
+        if k is None:
+            opts = replace(self.options, steps=self.options.steps * 2**level)
+            k = self._kernels[level] = monodromy.kernel(self.shape, self.R, self.m, opts, self.slope)
+        return k
+
     def _level_function(self, level: int) -> ca.Function:
-        """The RK4 function with steps * 2**level steps per mesh cycle (shared cache)."""
-        if level == 0:
-            return self.function
-        opts = replace(self.options, steps=self.options.steps * 2**level)
-        return monodromy.monodromy_function(self.shape, self.R, self.m, opts, self.slope)
+        return self._cvodes if self._cvodes is not None else self._kernel(level).function
 
     def _buffer(self, level: int):
-        """Evaluator of the level's RK4 function on this instance's arrays (built lazily)."""
-        ev = self._buffers.get(level)
-        if ev is None:
-            buf, ev = self._level_function(level).buffer()
+        """Evaluator of the level's function on this instance's arrays (rebound when the kernel
+        switches from interpreted to compiled)."""
+        f = self._level_function(level)
+        entry = self._buffers.get(level)
+        if entry is None or entry[0] is not f:
+            buf, ev = f.buffer()
             buf.set_arg(0, memoryview(self._xb))
             buf.set_arg(1, memoryview(self._Pb))
             buf.set_res(0, memoryview(self._Mb))
-            self._buffers[level] = (buf, ev)   # the buffer object must stay alive with its evaluator
-            ev = (buf, ev)
-        return ev[1]
+            entry = self._buffers[level] = (f, buf, ev)   # f and buf must stay alive with ev
+        return entry[2]
+
+    def _run(self, level: int, ev) -> None:
+        """Call an evaluator of the level; interpreted calls are charged to the kernel."""
+        k = self._kernels.get(level) if self._cvodes is None else None
+        if k is None or k.compiled is not None:
+            ev()
+            return
+        t0 = time.perf_counter()
+        ev()
+        k.charge(time.perf_counter() - t0)
 
     def level(self, P) -> int:
         """Step refinement for this Lambda: the RK4 step must resolve the fastest linear mode.
@@ -194,7 +222,8 @@ class Floquet:
         self._xb[:] = x
         self._Pb[:] = P
         try:
-            (self._eval if self.options.method != "rk4" else self._buffer(self.level(P)))()
+            lev = self.level(P)
+            self._run(lev, self._buffer(lev))
         except RuntimeError as err:
             raise ConvergenceError(f"Floquet {self.options.method} integration failed: "
                                    f"{str(err).splitlines()[-1]}") from None
@@ -280,7 +309,7 @@ class Floquet:
                 xb[:] = X[chunk].ravel()          # column-major (n_x, size): orbit after orbit
                 pb[:] = Ps[chunk].ravel()
                 try:
-                    ev()      # through a FunctionBuffer: the GIL is released while it runs
+                    self._run(int(lev), ev)      # a FunctionBuffer: the GIL is released while it runs
                 except RuntimeError as err:
                     raise ConvergenceError(f"Floquet rk4 integration failed: {str(err).splitlines()[-1]}") from None
                 Ms = mb.reshape(n2, len(chunk) * n2, order="F")     # horzcat of the matrices
@@ -290,9 +319,9 @@ class Floquet:
 
     def _batch_function(self, level: int, size: int, threads: int):
         key = (level, size, threads)
+        base = self._level_function(level)
         f = self._maps.get(key)
-        if f is None:
-            base = self._level_function(level)
+        if f is None or f[5] is not base:
             f = base.map(size, "serial") if threads == 1 or size == 1 else \
                 base.map(size, "thread", min(threads, size))
             n2 = 2 * self.n_mesh
@@ -301,5 +330,5 @@ class Floquet:
             buf.set_arg(0, memoryview(xb))
             buf.set_arg(1, memoryview(pb))
             buf.set_res(0, memoryview(mb))
-            f = self._maps[key] = (xb, pb, mb, ev, buf, f)    # buf and f must outlive ev
+            f = self._maps[key] = (xb, pb, mb, ev, buf, base, f)    # buf, base, f must outlive ev
         return f[:4]

@@ -47,11 +47,13 @@ class FloquetOptions:
     steps : RK4 steps per mesh cycle 2 pi / Lambda; the period T = 2 pi q m / Lambda is
         integrated in steps * q * m steps (q: denominator of the mesh ratio n = p/q, m: period
         multiple), so the resolution of the excitation is the same for every n and m.
-    jit : compile the RK4 function to machine code with CasADi's shell compiler (gcc, -O1):
-        0.6-1 s once per (shape, R, m, steps) and process, then ~10x faster calls (0.065 vs
-        0.7 ms at 512 steps). Break-even near 1000 points, and only the compiled path meets a
-        1 ms per continuation point budget. Falls back to the interpreted function (logged) if
-        compilation fails.
+    jit : allow compiling the RK4 function to machine code (gcc -O1, ``gearhbm.compiled``):
+        ~5-10x faster calls (0.065 vs 0.7 ms at 512 steps) for a 0.6-1 s compile once per
+        (shape, R, m, steps), stored in the persistent cache and loaded in 0.1 ms by later
+        processes. Compiled only when it pays: a cached library is used at once, otherwise the
+        function is interpreted until its calls have cost as much as a compile (see
+        ``monodromy.Kernel``; same numbers either way). Falls back to the interpreted function
+        (logged) if compilation fails. False: always interpreted.
     rtol, atol : cvodes tolerances.
     unstable_tol : a solution is unstable when max |mu| > 1 + unstable_tol. A threshold, not
         an accuracy: the default 1e-6 is below the RK4 error in |mu| (~1e-5), so only points

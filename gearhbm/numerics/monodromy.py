@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import logging
 import os
-import tempfile
+import sys
 import time
-from dataclasses import replace
 
 import casadi as ca
 import numpy as np
 
-from gearhbm import caches, fourier
+from gearhbm import caches, compiled, fourier
 from gearhbm.model.equations import ParameterLayout, Shape, clearance, excitation
 from gearhbm.numerics.floquet_options import FloquetOptions
 
@@ -190,28 +189,8 @@ def _build_rk4(shape: Shape, R: int, m: int, opts: FloquetOptions, slope: str) -
     Pm = ca.MX.sym("P", layout.size)
     Zall = acc(ca.MX.eye(2 * L), blocks, xm, kcoef(Pm), Pm)
     M = Zall[:, -2 * L:]
-    fopts = {}
-    if opts.jit:
-        # -O1: as fast as -O3 here (within 10 %) and compiles in 0.65 s instead of 1.1 s.
-        # -ffinite-math-only lets gcc inline fmax/fmin (the dead zone) as maxsd/minsd instead of
-        # calling libm: 100 -> 63 us per call. Safe here: inputs are checked finite before the
-        # call, the output after it, and C fmax already swallows NaN.
-        fopts = {"jit": True, "compiler": "shell", "jit_temp_suffix": True,
-                 "jit_options": {"flags": ["-O1", "-ffinite-math-only", "-w"], "verbose": False,
-                                 "directory": _jit_directory()}}
-    return ca.Function("floquet_rk4", [xm, Pm], [M], ["x", "P"], ["M"], fopts)
-
-
-_JIT_DIR: list = []
-
-
-def _jit_directory() -> str:
-    """A private temporary folder for the generated C and shared objects, so that JIT compiles
-    never litter the user's working directory (CasADi deletes its files when the functions are
-    freed; a hard-killed run leaves them in the system temp folder, not in the study)."""
-    if not _JIT_DIR:
-        _JIT_DIR.append(tempfile.mkdtemp(prefix="gearhbm_jit_") + os.sep)
-    return _JIT_DIR[0]
+    # Always the interpreted function: whether to compile it is the Kernel's decision.
+    return ca.Function(RK4_NAME, [xm, Pm], [M], ["x", "P"], ["M"])
 
 
 def _build_cvodes(shape: Shape, R: int, m: int, opts: FloquetOptions) -> ca.Function:
@@ -243,6 +222,96 @@ def _build_cvodes(shape: Shape, R: int, m: int, opts: FloquetOptions) -> ca.Func
     return ca.Function("floquet_cvodes", [xm, Pm], [ca.reshape(zf, 2 * L, 2 * L)], ["x", "P"], ["M"])
 
 
+# --- compiled or interpreted: the Kernel ------------------------------------------------------
+RK4_NAME = "floquet_rk4"
+COMPILE_ENV = "GEARHBM_COMPILE"     # "auto" (default), "eager" (compile at once), "never"
+# Expected seconds of one compile before any was measured in this process (gcc -O1 of the R = 3
+# RK4 function: 0.65 s on a quiet 2-core machine, 1.5-2.6 s under load; the mean of this
+# process's measured compiles replaces it).
+DEFAULT_COMPILE_SECONDS = 1.0
+_COMPILE_SECONDS: list = []
+# The sources the RK4 function is built from: an edit of any of them invalidates cached entries.
+_SOURCES = (fourier, sys.modules[__name__], sys.modules[ParameterLayout.__module__],
+            sys.modules["gearhbm.model.clearance"])
+
+
+def compile_policy() -> str:
+    v = os.environ.get(COMPILE_ENV, "").strip().lower() or "auto"
+    if v not in ("auto", "eager", "never"):
+        _log.warning("ignoring %s=%r: expected auto, eager or never", COMPILE_ENV, v)
+        return "auto"
+    return v
+
+
+def expected_compile_seconds() -> float:
+    return sum(_COMPILE_SECONDS) / len(_COMPILE_SECONDS) if _COMPILE_SECONDS else DEFAULT_COMPILE_SECONDS
+
+
+class Kernel:
+    """The RK4 monodromy function of one structure, compiled only when it pays.
+
+    With ``jit`` on, a compiled library already in the persistent cache (:mod:`gearhbm.compiled`)
+    is loaded at once (a dlopen, ~0.1 ms). Otherwise the interpreted function runs, and the
+    time its calls take is charged here (:meth:`charge`); once that time reaches the expected
+    compile time (measured: the mean of this process's compiles, 1 s before the first), the
+    function is compiled, stored in the cache and used from then on. This is the rent-or-buy
+    rule: a short branch never compiles, a long one pays at most twice the best choice made
+    knowing its length in advance. The compiled and the interpreted function evaluate the
+    same operations in the same order on IEEE doubles (no fast-math beyond finite-math, whose
+    inputs are checked finite), so the numbers do not depend on which one ran: measured bit
+    for bit on the Fig. 2 study (``gearhbm verify``) and in tests/test_compiled_cache.py.
+    ``GEARHBM_COMPILE=eager`` compiles at once, ``never`` never.
+    """
+
+    def __init__(self, shape: Shape, R: int, m: int, opts: FloquetOptions, slope: str):
+        self.args = (shape, R, m, opts, slope)
+        self.structure = {"function": RK4_NAME, "shape": [shape.n_mesh, shape.n_stiffness_harmonics,
+                          shape.n_force_harmonics, shape.ratio_num, shape.ratio_den, bool(shape.smooth)],
+                          "harmonics": R, "period_multiple": m, "steps": opts.steps, "slope": slope,
+                          "source": compiled.source_digest(_SOURCES)}
+        self.policy = compile_policy() if opts.jit else "never"
+        self.spent = 0.0
+        self.compiled = None
+        self.interpreted = None
+        self.loaded = False
+        self.seconds = 0.0
+        t0 = time.perf_counter()
+        if self.policy != "never":
+            self.compiled = compiled.load(RK4_NAME, self.structure)
+            self.loaded = self.compiled is not None
+        if self.compiled is None:
+            self.interpreted = _build_rk4(*self.args)
+            if self.policy == "eager":
+                self.compile()
+        self.seconds = time.perf_counter() - t0
+
+    @property
+    def function(self) -> ca.Function:
+        return self.compiled if self.compiled is not None else self.interpreted
+
+    def charge(self, seconds: float) -> None:
+        """Account ``seconds`` of interpreted calls; compile once they reach a compile's cost."""
+        if self.compiled is None and self.policy == "auto":
+            self.spent += seconds
+            if self.spent >= expected_compile_seconds():
+                self.compile()
+
+    def compile(self) -> None:
+        t0 = time.perf_counter()
+        try:
+            f, sec, loaded = compiled.load_or_compile(lambda: self.interpreted, RK4_NAME, self.structure)
+        except compiled.CompileError as err:
+            # No working C compiler: same numbers, interpreted (about 5x slower).
+            _log.error("compiling the Floquet RK4 function failed (%s); staying interpreted",
+                       str(err).splitlines()[0])
+            self.policy = "never"
+            return
+        if not loaded:
+            _COMPILE_SECONDS.append(sec)
+        self.compiled = f
+        self.seconds += time.perf_counter() - t0
+
+
 # Shared across model instances: the functions depend only on the shape, R, m and the options
 # that change the numbers (not unstable_tol / liouville_tol, which only judge them).
 _CACHE: dict = caches.register("floquet", {})
@@ -255,30 +324,31 @@ def cache_key(shape: Shape, R: int, m: int, opts: FloquetOptions, slope: str):
     return (shape, R, m, "cvodes", opts.rtol, opts.atol, opts.cvodes_method, opts.max_num_steps)
 
 
+def kernel(shape: Shape, R: int, m: int, opts: FloquetOptions, slope: str) -> Kernel:
+    """The shared RK4 :class:`Kernel` of these sizes and options."""
+    key = cache_key(shape, R, m, opts, slope)
+    k = _CACHE.get(key)
+    if k is None:
+        k = _CACHE[key] = Kernel(shape, R, m, opts, slope)
+        BUILD_SECONDS[key] = k.seconds
+    return k
+
+
 def monodromy_function(shape: Shape, R: int, m: int, opts: FloquetOptions, slope: str | None) -> ca.Function:
-    """The (x, P) -> M function of these sizes and options (built, and JIT-compiled, once)."""
+    """The (x, P) -> M function of these sizes and options: for rk4 the kernel's current one
+    (interpreted or compiled, see :class:`Kernel`), for cvodes the integrator (built once)."""
+    if opts.method == "rk4":
+        return kernel(shape, R, m, opts, slope).function
     key = cache_key(shape, R, m, opts, slope)
     f = _CACHE.get(key)
     if f is None:
         t0 = time.perf_counter()
-        if opts.method == "cvodes":
-            f = _build_cvodes(shape, R, m, opts)
-        else:
-            try:
-                f = _build_rk4(shape, R, m, opts, slope)
-            except RuntimeError as err:
-                if not opts.jit:
-                    raise
-                # No working C compiler: same numbers, interpreted (about 6x slower).
-                _log.error("JIT compilation of the Floquet RK4 function failed (%s); using the "
-                           "interpreted function", str(err).splitlines()[0])
-                f = _build_rk4(shape, R, m, replace(opts, jit=False), slope)
+        f = _CACHE[key] = _build_cvodes(shape, R, m, opts)
         BUILD_SECONDS[key] = time.perf_counter() - t0
-        _CACHE[key] = f
     return f
 
 
 def clear_cache() -> None:
-    """Forget every built function (the next Floquet rebuilds and recompiles)."""
+    """Forget every built function in this process (the persistent cache stays)."""
     _CACHE.clear()
     BUILD_SECONDS.clear()
