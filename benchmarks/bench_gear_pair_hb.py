@@ -3,7 +3,10 @@
     p'' + 0.1 p' + (1 + 0.2 cos(W t)) g(p) = 0.1,   g = dead zone of half backlash 1,
     W from 0.5 to 3, 15 harmonics.
 
-    python benchmarks/bench_gear_pair_hb.py [--other-python PATH]
+    python benchmarks/bench_gear_pair_hb.py [--other-python PATH] [--iterate]
+
+First the cost of one Newton iterate (residual and exact Jacobian at R = 15, Q = 256) by gearhbm
+and by a plain NumPy/BLAS evaluation of the same equations (``NumpyIterate``), checked to agree.
 
 gearhbm: pseudo-arclength continuation in W through the folds, Floquet stability at every point
 (and once without). The other code: mousai 0.3.1 (PyPI, J. Slater; `hb_time`, time-domain HB
@@ -26,6 +29,7 @@ import time
 import numpy as np
 
 import gearhbm
+from gearhbm import fourier
 from gearhbm.numerics.continuation import ContinuationOptions, continuation
 from gearhbm.numerics.floquet import FloquetOptions
 from gearhbm.numerics.hbm import HarmonicBalance
@@ -73,6 +77,87 @@ def ours(stability: bool):
     return br, time.perf_counter() - t0
 
 
+class NumpyIterate:
+    """The same residual and exact Jacobian as ``HarmonicBalance`` (sampled AFT, one mesh, exact
+    dead zone) in plain NumPy/BLAS: the per-Newton-iterate baseline of issue 13.
+
+    r = S (w0^2 D^2 x + w0 c D x + w A[kappa g(E x)] - f),
+    J = S (w0^2 D^2 + w0 c D + w (A * (kappa g'(E x))) @ E), S = diag(1 / (1 + (k w0)^2)),
+    with every constant matrix precomputed, so an iterate is two GEMVs, one GEMM and a few
+    elementwise passes over the Q samples.
+    """
+
+    def __init__(self, hb: HarmonicBalance):
+        if hb.n_mesh != 1 or hb.aft != "sampled" or hb.model.smoothing != 0:
+            raise ValueError("the NumPy baseline covers the single mesh, sampled AFT, exact dead zone")
+        self.hb, R, Q = hb, hb.R, hb.Q
+        self.E = fourier.synthesis_matrix(R, Q)
+        self.A = fourier.analysis_matrix(R, Q)
+        D = fourier.derivative_matrix(R)
+        self.D, self.D2 = D, D @ D
+        self.k = fourier.harmonic_orders(R).astype(float)
+        self.tau = fourier.sample_angles(Q)
+        self.key = None
+
+    def _constants(self, P):
+        """Parameter-dependent constants (once per P, like CasADi's inputs)."""
+        s = self.hb.model.layout.split(np.asarray(P, dtype=float))
+        w0 = float(P[0]) / (self.hb.q * self.hb.m)
+        K = self.hb.model.shape.n_stiffness_harmonics
+        kap = np.ones_like(self.tau)
+        for h in range(K):
+            a, b = s["kh"][0][h]
+            kap = kap + float(a) * np.cos((h + 1) * self.hb.q * self.hb.m * self.tau) \
+                + float(b) * np.sin((h + 1) * self.hb.q * self.hb.m * self.tau)
+        f = np.zeros(self.hb.nc)
+        f[0] = float(s["f"][0]) if np.ndim(s["f"]) else float(s["f"])
+        c, w, b = float(s["C"][0][0]), float(s["W"][0][0]), float(s["b"][0])
+        scale = 1 / (1 + (self.k * w0) ** 2)
+        lin = (w0 ** 2 * self.D2 + w0 * c * self.D) * scale[:, None]
+        self.c = (w0, kap, f, w, b, scale, lin)
+
+    def __call__(self, x, P):
+        key = P.tobytes()
+        if key != self.key:
+            self._constants(P)
+            self.key = key
+        w0, kap, f, w, b, scale, lin = self.c
+        p = self.E @ x
+        g = np.maximum(p - b, 0.0) + np.minimum(p + b, 0.0)
+        slope = (np.abs(p) > b).astype(float)
+        r = lin @ x + scale * (w * (self.A @ (kap * g)) - f)
+        J = lin + (scale * w)[:, None] * ((self.A * (kap * slope)) @ self.E)
+        return r, J
+
+
+def per_iterate(repeat: int = 2000):
+    """Seconds per residual + Jacobian evaluation at R = 15, Q = 256: gearhbm and NumPy/BLAS."""
+    p = ModelParams(stiffness=[[1.0]], damping=[[0.1]], force=[0.1], backlash=[1.0],
+                    mesh_stiffness=[[[0.2, 0.0]]])
+    hb = HarmonicBalance(gearhbm.GearTrainModel(p, smoothing=0.0), harmonics=R, time_points=256)
+    P = np.asarray(hb.model.P(1.3), dtype=float).ravel()
+    x = np.zeros(hb.n)
+    x[[0, 1, 2, 3]] = [1.0, 1.2, 0.3, 0.1]              # crosses both sides of the clearance
+    dP = np.zeros(P.size)
+    dP[0] = 1.0
+    npi = NumpyIterate(hb)
+    r0, J0 = hb.jacobian(x, P, dP)[:2]
+    r1, J1 = npi(x, P)
+    agree = max(np.abs(r1 - r0).max() / np.abs(r0).max(), np.abs(J1 - J0).max() / np.abs(J0).max())
+
+    def best(fn):
+        out = np.inf
+        for _ in range(5):
+            t0 = time.perf_counter()
+            for _ in range(repeat):
+                fn(x, P)
+            out = min(out, (time.perf_counter() - t0) / repeat)
+        return out
+    t_ours = best(lambda x, P: hb.jacobian(x, P, dP))
+    t_np = best(npi)
+    return t_ours, t_np, agree
+
+
 def find_other_python(given: str | None) -> str | None:
     for py in ([given] if given else []) + ["/tmp/hbvenv/bin/python", shutil.which("python3") or ""]:
         if py and subprocess.run([py, "-c", "import mousai"], capture_output=True).returncode == 0:
@@ -83,7 +168,14 @@ def find_other_python(given: str | None) -> str | None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--other-python", default=None, help="interpreter that can import mousai")
+    ap.add_argument("--iterate", action="store_true", help="only the per-iterate comparison with NumPy")
     a = ap.parse_args()
+    t_ours, t_np, agree = per_iterate()
+    print(f"per Newton iterate (residual + Jacobian, R = {R}, Q = 256): gearhbm {t_ours * 1e6:.0f} us, "
+          f"NumPy/BLAS baseline {t_np * 1e6:.0f} us (gearhbm / NumPy = {t_ours / t_np:.2f}; "
+          f"same numbers to {agree:.1e} relative)")
+    if a.iterate:
+        return
     br, t = ours(True)
     br0, t0 = ours(False)
     tab = br.table(3)

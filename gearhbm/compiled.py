@@ -13,7 +13,8 @@ and bit-identical numbers (measured on the Floquet RK4 monodromy, R = 3: max |di
 
 Layout of the cache folder (:func:`cache_dir`, ``compiled/`` inside it): per entry
 ``<key digest>.json`` (the header: the full key and the digest of the library) and
-``<key digest>-<library digest>.so``. A library file is named by its own content digest, so it
+``<key digest>-<library digest>.so``, and ``<key digest>.<name>.usage`` (seconds processes
+spent interpreting the function, for a caller's rent-or-buy rule). A library file is named by its own content digest, so it
 never changes once written; every file is written to a temporary name in the same folder and
 moved into place with ``os.replace``, so processes or Dask workers filling the cache at the
 same time only ever see complete files. A header that does not parse, names another key, or
@@ -53,7 +54,8 @@ FLAGS = ("-O1", "-ffinite-math-only", "-w", "-fPIC", "-shared")
 FORMAT = 1                                  # of the header; a different one is a foreign entry
 
 __all__ = ["CACHE_DIR_ENV", "CACHE_SWITCH_ENV", "COMPILER", "FLAGS", "cache_dir", "enabled",
-           "compiler_identity", "source_digest", "load", "load_or_compile", "info", "clear", "CompileError"]
+           "compiler_identity", "source_digest", "load", "load_or_compile", "info", "clear", "CompileError",
+           "interpreted_seconds", "add_interpreted_seconds"]
 
 
 class CompileError(RuntimeError):
@@ -249,6 +251,36 @@ def load_or_compile(build, name: str, structure: dict):
             shutil.rmtree(work, ignore_errors=True)
 
 
+def _usage_path(name: str, structure: dict) -> Path:
+    return _entries_dir() / f"{_digest(_full_key(structure))}.{name}.usage"
+
+
+def interpreted_seconds(name: str, structure: dict) -> float:
+    """Seconds earlier processes spent interpreting this function (0 if unknown or cache off):
+    lets the rent-or-buy rule of a caller count every process, since a compile is kept."""
+    if not enabled():
+        return 0.0
+    try:
+        v = float(_usage_path(name, structure).read_text(encoding="ascii"))
+        return v if v >= 0 and v == v else 0.0
+    except (OSError, ValueError):
+        return 0.0
+
+
+def add_interpreted_seconds(name: str, structure: dict, seconds: float) -> None:
+    """Add to :func:`interpreted_seconds` (read, add, atomic replace: a concurrent update may be
+    lost, which only delays a compile)."""
+    if not enabled() or seconds <= 0:
+        return
+    try:
+        path = _usage_path(name, structure)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        total = interpreted_seconds(name, structure) + seconds
+        _write_atomic(path, repr(total).encode("ascii"))
+    except OSError:
+        pass
+
+
 def info() -> dict:
     """Folder, number of entries and bytes used (for ``gearhbm cache info``)."""
     folder = _entries_dir()
@@ -276,7 +308,7 @@ def clear() -> int:
     for p in folder.iterdir():
         if p.is_dir() and p.name.startswith(".build-"):
             shutil.rmtree(p, ignore_errors=True)
-        elif p.is_file() and (p.suffix in (".json", ".so", ".tmp")):
+        elif p.is_file() and (p.suffix in (".json", ".so", ".tmp", ".usage")):
             try:
                 p.unlink()
                 n += 1

@@ -162,3 +162,19 @@ def test_cache_dir_defaults(monkeypatch, tmp_path):
     assert compiled.cache_dir() == tmp_path / "gearhbm"
     monkeypatch.delenv("XDG_CACHE_HOME")
     assert str(compiled.cache_dir()).endswith(os.path.join(".cache", "gearhbm"))
+
+
+def test_interpreted_time_is_summed_over_processes(cache, monkeypatch):
+    monkeypatch.setenv(monodromy.COMPILE_ENV, "auto")
+    model, x, Ps = orbit_and_P()
+    opts = FloquetOptions(steps=64)
+    F = Floquet(model, R, options=opts)
+    k = monodromy.kernel(model.shape, R, 1, opts, F.slope)
+    assert k.compiled is None
+    k.charge(0.6 * monodromy.expected_compile_seconds())
+    monodromy.clear_cache()              # records the time, as at the end of a process
+    assert compiled.interpreted_seconds(monodromy.RK4_NAME, k.structure) > 0
+    k2 = monodromy.kernel(model.shape, R, 1, opts, F.slope)
+    assert k2.compiled is None and k2.spent >= 0.6 * monodromy.expected_compile_seconds()
+    k2.charge(0.6 * monodromy.expected_compile_seconds())     # a second "process" pays the rest
+    assert k2.compiled is not None

@@ -52,7 +52,6 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 
-from gearhbm import caches
 from gearhbm.errors import ArgumentError, ConvergenceError
 from gearhbm.model.equations import GearTrainModel
 from gearhbm.numerics import monodromy
@@ -66,8 +65,7 @@ __all__ = ["Floquet", "FloquetOptions", "FloquetResult", "classify_crossing", "c
 
 def clear_cache() -> None:
     """Forget every built Floquet function (the next Floquet rebuilds and recompiles)."""
-    caches.clear("floquet")
-    monodromy.BUILD_SECONDS.clear()
+    monodromy.clear_cache()        # the "floquet" cache of gearhbm.caches
 
 
 class Floquet:

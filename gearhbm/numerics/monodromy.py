@@ -8,6 +8,7 @@ every model instance of the same shape.
 """
 from __future__ import annotations
 
+import atexit
 import logging
 import os
 import sys
@@ -256,7 +257,13 @@ class Kernel:
     compile time (measured: the mean of this process's compiles, 1 s before the first), the
     function is compiled, stored in the cache and used from then on. This is the rent-or-buy
     rule: a short branch never compiles, a long one pays at most twice the best choice made
-    knowing its length in advance. The compiled and the interpreted function evaluate the
+    knowing its length in advance. The interpreted time is summed over processes (recorded in
+    the cache at exit), because a compile is kept for every later run: a study run again and
+    again gets compiled after a few runs even if no single run pays for it. (Measured: a
+    compile 0.65 s quiet, 1.5-3 s under load; interpreted 0.7-2.3 ms against 0.07-0.45 ms
+    compiled per monodromy at R = 3, 512 steps, so one compile pays after ~1000-2000 calls;
+    the 190-point Fig. 2 branch costs ~1 s more interpreted than compiled, split over three
+    refinement levels.) The compiled and the interpreted function evaluate the
     same operations in the same order on IEEE doubles (no fast-math beyond finite-math, whose
     inputs are checked finite), so the numbers do not depend on which one ran: measured bit
     for bit on the Fig. 2 study (``gearhbm verify``) and in tests/test_compiled_cache.py.
@@ -270,7 +277,8 @@ class Kernel:
                           "harmonics": R, "period_multiple": m, "steps": opts.steps, "slope": slope,
                           "source": compiled.source_digest(_SOURCES)}
         self.policy = compile_policy() if opts.jit else "never"
-        self.spent = 0.0
+        self.spent = 0.0          # interpreted seconds, this process and earlier ones
+        self.unsaved = 0.0        # of which not yet recorded in the persistent cache
         self.compiled = None
         self.interpreted = None
         self.loaded = False
@@ -281,7 +289,9 @@ class Kernel:
             self.loaded = self.compiled is not None
         if self.compiled is None:
             self.interpreted = _build_rk4(*self.args)
-            if self.policy == "eager":
+            if self.policy == "auto":
+                self.spent = compiled.interpreted_seconds(RK4_NAME, self.structure)
+            if self.policy == "eager" or self.spent >= expected_compile_seconds():
                 self.compile()
         self.seconds = time.perf_counter() - t0
 
@@ -293,8 +303,15 @@ class Kernel:
         """Account ``seconds`` of interpreted calls; compile once they reach a compile's cost."""
         if self.compiled is None and self.policy == "auto":
             self.spent += seconds
+            self.unsaved += seconds
             if self.spent >= expected_compile_seconds():
                 self.compile()
+
+    def save_usage(self) -> None:
+        """Record the interpreted time not yet recorded (at exit: see ``_save_usage``)."""
+        if self.compiled is None and self.unsaved > 0:
+            compiled.add_interpreted_seconds(RK4_NAME, self.structure, self.unsaved)
+        self.unsaved = 0.0
 
     def compile(self) -> None:
         t0 = time.perf_counter()
@@ -348,7 +365,15 @@ def monodromy_function(shape: Shape, R: int, m: int, opts: FloquetOptions, slope
     return f
 
 
+@atexit.register
+def _save_usage() -> None:
+    for k in list(_CACHE.values()):
+        if isinstance(k, Kernel):
+            k.save_usage()
+
+
 def clear_cache() -> None:
     """Forget every built function in this process (the persistent cache stays)."""
+    _save_usage()
     _CACHE.clear()
     BUILD_SECONDS.clear()
