@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -28,7 +29,11 @@ import time
 
 import numpy as np
 
-import gearhbm
+# Compile the Floquet kernels at once (the warm-up branch below is too short to pay a compile
+# under the default rent-or-buy rule), so the timed branch runs compiled code as before.
+os.environ.setdefault("GEARHBM_COMPILE", "eager")
+
+import gearhbm  # noqa: E402
 from gearhbm import fourier
 from gearhbm.numerics.continuation import ContinuationOptions, continuation
 from gearhbm.numerics.floquet import FloquetOptions
