@@ -165,7 +165,8 @@ def per_iterate(repeat: int = 2000):
 
 def find_other_python(given: str | None) -> str | None:
     for py in ([given] if given else []) + ["/tmp/hbvenv/bin/python", shutil.which("python3") or ""]:
-        if py and subprocess.run([py, "-c", "import mousai"], capture_output=True).returncode == 0:
+        if py and os.path.exists(py) and \
+                subprocess.run([py, "-c", "import mousai"], capture_output=True).returncode == 0:
             return py
     return None
 
