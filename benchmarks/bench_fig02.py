@@ -8,6 +8,11 @@ their distribution, dense near the resonances and at low Lambda where an NI peri
 from __future__ import annotations
 
 import argparse
+import os
+
+# The timed paths are the compiled ones: compile at first use, as these benchmarks always measured
+# (the default rule interprets until a compile pays off, which would time a warm-up artefact).
+os.environ.setdefault("GEARHBM_COMPILE", "eager")
 import time
 
 import numpy as np

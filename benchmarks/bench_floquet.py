@@ -10,6 +10,11 @@ error of M against a tight cvodes reference, on an orbit that crosses the cleara
 from __future__ import annotations
 
 import argparse
+import os
+
+# The timed paths are the compiled ones: compile at first use, as these benchmarks always measured
+# (the default rule interprets until a compile pays off, which would time a warm-up artefact).
+os.environ.setdefault("GEARHBM_COMPILE", "eager")
 import time
 
 import numpy as np

@@ -13,6 +13,11 @@ All ratios are measured in this run.
 from __future__ import annotations
 
 import argparse
+import os
+
+# The timed paths are the compiled ones: compile at first use, as these benchmarks always measured
+# (the default rule interprets until a compile pays off, which would time a warm-up artefact).
+os.environ.setdefault("GEARHBM_COMPILE", "eager")
 import math
 import tempfile
 import time

@@ -124,7 +124,7 @@ class DesignProblem:
         return np.asarray(y).ravel(), np.asarray(rms).ravel()
 
     def solve_point(self, d, Lambda, x0):
-        sol = self.hb.solve(P=self.P(d, Lambda), x0=x0, raise_on_failure=False)
+        sol = self.hb.solve(P=self.P(d, Lambda), x0=x0, on_failure="record")
         return sol.x if sol.success else None
 
     def solve_peak(self, d, row, x0, lam0, mu0=None, tol=1e-10, max_iter=30):

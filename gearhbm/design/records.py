@@ -17,17 +17,17 @@ class EvalCounter:
 
     def __init__(self, hb):
         self.hb = hb
-        self._r0, self._j0 = hb.n_residual, hb.n_jacobian
+        self._r0, self._j0 = hb.stats.residual, hb.stats.jacobian
         self.extra_residual = self.extra_jacobian = 0
         self.nlp_residual = self.nlp_jacobian = 0
 
     @property
     def residual(self) -> int:
-        return self.hb.n_residual - self._r0 + self.extra_residual
+        return self.hb.stats.residual - self._r0 + self.extra_residual
 
     @property
     def jacobian(self) -> int:
-        return self.hb.n_jacobian - self._j0 + self.extra_jacobian
+        return self.hb.stats.jacobian - self._j0 + self.extra_jacobian
 
     @property
     def total(self) -> int:
