@@ -5,6 +5,8 @@ re-issued under the study-file key the user wrote (``model.overrides.backlash``)
 """
 from __future__ import annotations
 
+import numpy as np
+
 from gearhbm.errors import ArgumentError, ConfigError
 from gearhbm.model import parameter_sets
 from gearhbm.model.equations import GearTrainModel, ParameterLayout, Shape
@@ -139,3 +141,66 @@ def build_params(cfg) -> ModelParams:
 def build_model(cfg, smoothing: float | None = None):
     """The GearTrainModel of a study (smoothing defaults to hbm.smoothing)."""
     return GearTrainModel(cfg.params(), smoothing=cfg.hbm.smoothing if smoothing is None else smoothing)
+
+
+def check_parameter_range(p: ModelParams, parameter: str, start: float, stop: float, smooth: bool,
+                          samples: int = 9) -> None:
+    """The model stays physical over a continuation range of a model parameter.
+
+    Every parameter enters the model linearly, so the smallest mesh stiffness and backlash over
+    the range are at its ends; the ends and a few points between them (for the eigenvalues of
+    W) are built as ModelParams, whose checks are the model's own. ConfigError names the end
+    (``continuation.start`` or ``.stop``) and the range where the model is valid.
+    """
+    layout = ParameterLayout(Shape.of(p, smooth=smooth))
+    base, d = layout.path(parameter, layout.pack(p))
+    points = [start + (stop - start) * i / (samples - 1) for i in range(samples)]
+    for value in [start, stop] + points[1:-1]:
+        problem = _problem(layout, base + value * d, p)
+        if problem is not None:
+            field = "continuation.start" if abs(value - start) <= abs(value - stop) else "continuation.stop"
+            good = _valid_part(layout, base, d, p, start, stop)
+            raise ConfigError(field, value, f"a {parameter} where the model is physical ({problem}){good}")
+
+
+def _problem(layout, P, template) -> str | None:
+    try:
+        q = layout.unpack(P, template)
+    except ArgumentError as err:
+        return f"{err.field}: {err.valid}"
+    bad = damping_problem(q)
+    return None if bad is None else f"model.damping: {bad}"
+
+
+def _valid_part(layout, base, d, p, start, stop, samples: int = 65) -> str:
+    """``; within this range it holds on [a, b]``: the longest valid run of the sampled range."""
+    best, run = None, None
+    for i in range(samples):
+        x = start + (stop - start) * i / (samples - 1)
+        if _problem(layout, base + x * d, p) is None:
+            run = (run[0], x) if run else (x, x)
+            if best is None or run[1] - run[0] > best[1] - best[0]:
+                best = run
+        else:
+            run = None
+    return f"; within this range it holds on [{best[0]:.4g}, {best[1]:.4g}]" if best else ""
+
+
+def damping_problem(p: ModelParams) -> str | None:
+    """Why the damping of `p` is not physical (a negative diagonal C_ii), or None."""
+    diag = np.diag(p.damping)
+    if np.any(diag < 0):
+        return f"diagonal entries C_ii = 2 zeta_ii omega_ii >= 0 (C_ii = {', '.join(f'{c:g}' for c in diag)})"
+    return None
+
+
+def check_damping(p: ModelParams, sec) -> None:
+    """A negative damping is refused like a negative damping ratio (under the key that set it)."""
+    problem = damping_problem(p)
+    if problem is None:
+        return
+    if sec.source == "explicit" and not any(k.startswith("C") or k == "damping_scale" for k in sec.set):
+        raise ConfigError("model.damping", p.damping.tolist(), problem)
+    if "damping" in sec.dimensionless:
+        raise ConfigError("model.dimensionless.damping", p.damping.tolist(), problem)
+    raise ConfigError("model.set", dict(sec.set), problem)

@@ -25,7 +25,8 @@ from gearhbm.io import sha256_text
 from gearhbm.model.equations import ParameterLayout, Shape
 from gearhbm.model.params import ModelParams
 from gearhbm.results.summary import numeric_columns
-from gearhbm.study.build import build_model, build_params, model_summary
+from gearhbm.study import resources as res
+from gearhbm.study.build import build_model, build_params, check_damping, check_parameter_range, model_summary
 from gearhbm.study.grid import CASE_SECTIONS, build_cases, case_axes
 from gearhbm.study.maps import MapsSection
 from gearhbm.study.model_section import (DIMENSIONLESS_KEYS, GEAR_KEYS, STIFFNESS_TABLE_KEYS,
@@ -73,8 +74,14 @@ class StudyConfig:
         return self.study.kind
 
     @classmethod
-    def from_dict(cls, d: dict, path: Path | None = None) -> "StudyConfig":
-        """Validate a parsed study file (a dict as tomllib gives it)."""
+    def from_dict(cls, d: dict, path: Path | None = None, memo: dict | None = None) -> "StudyConfig":
+        """Validate a parsed study file (a dict as tomllib gives it).
+
+        `memo` (the cases of one grid share it) keeps the parsed sections and models by their
+        input tables, so that a case re-parses only what its patch changes.
+        """
+        if memo is None:
+            memo = {}
         v.table("study.toml", d)
         v.check_keys("", d, SECTIONS)
         for s in SECTIONS:
@@ -85,37 +92,61 @@ class StudyConfig:
                               "or a [gears] table")
         if "continuation" not in d:
             raise ConfigError("continuation", None, "a [continuation] section with start and stop")
-        hbm = HbmSection.from_dict(d.get("hbm", {}))
-        cont = ContinuationSection.from_dict(d["continuation"])
+        def once(name, inputs, make):
+            key = (name, json.dumps(inputs, sort_keys=True, default=repr))
+            if key not in memo:
+                memo[key] = make()
+            return memo[key]
+
+        hbm = once("hbm", d.get("hbm"), lambda: HbmSection.from_dict(d.get("hbm", {})))
+        cont = once("continuation", d["continuation"], lambda: ContinuationSection.from_dict(d["continuation"]))
         study = StudySection.from_dict(d.get("study", {}))
         study = dataclasses.replace(study, kind=_study_kind(d, study))
-        cfg = cls(study=study,
-                  model=ModelSection.from_dict(d.get("model", {}), d.get("gears")),
-                  hbm=hbm, continuation=cont,
-                  stability=StabilitySection.from_dict(d.get("stability", {})),
-                  ni=NiSection.from_dict(d["ni"], cont, hbm) if "ni" in d else None,
-                  figures=FiguresSection.from_dict(d.get("figures", {})), path=path)
-        cfg.validate()
+        model_in = [d.get("model", {}), d.get("gears")]
+        model = once("model", model_in, lambda: ModelSection.from_dict(d.get("model", {}), d.get("gears")))
+        cfg = cls(study=study, model=model, hbm=hbm, continuation=cont,
+                  stability=once("stability", d.get("stability"),
+                                 lambda: StabilitySection.from_dict(d.get("stability", {}))),
+                  ni=once("ni", [d.get("ni"), d.get("hbm"), d["continuation"]],
+                          lambda: NiSection.from_dict(d["ni"], cont, hbm)) if "ni" in d else None,
+                  figures=once("figures", d.get("figures"), lambda: FiguresSection.from_dict(d.get("figures", {}))),
+                  path=path)
+        params = once("params", model_in, model.params)
+        dof = once("validate", [model_in] + [d.get(s) for s in ("hbm", "continuation", "stability", "ni")],
+                   lambda: cfg.validate(params)).n_mesh
         if "verification" in d:
             if cfg.ni is None:
                 raise ConfigError("verification", d["verification"], "an [ni] section too (it checks HBM against NI)")
             cfg = dataclasses.replace(cfg, verification=VerificationSection.from_dict(d["verification"]))
+            res.check_hbm("verification", cfg.verification.harmonics, cfg.verification.time_points, dof)
         if "subharmonics" in d:
             cfg = dataclasses.replace(cfg, subharmonics=SubharmonicsSection.from_dict(d["subharmonics"], cont))
+            sub = cfg.subharmonics          # R and Q double at each level
+            res.check_hbm("subharmonics", sub.harmonics * 2 ** (sub.depth - 1), sub.time_points * 2 ** (sub.depth - 1),
+                          dof)
         if study.kind == "bifurcation":
             cfg = dataclasses.replace(cfg, bifurcation=BifurcationSection.from_dict(d["bifurcation"]))
+            bif = cfg.bifurcation
+            if bif.overlay_depth:
+                scale = 2 ** (bif.overlay_depth - 1)
+                res.check_hbm("bifurcation", bif.overlay_harmonics * scale, bif.overlay_time_points * scale, dof,
+                              field="overlay_time_points")
         if study.kind == "cases":
             specs = tuple(d.get("cases", []))
             grid = v.table("grid", d.get("grid", {}))
             cfg = dataclasses.replace(cfg, case_specs=specs, grid=grid,
-                                      cases=build_cases(_base_dict(d), specs, grid, cls.from_dict))
+                                      cases=build_cases(_base_dict(d), specs, grid,
+                                                        lambda case: cls.from_dict(case, memo=memo)))
         if "maps" in d:
             cfg = dataclasses.replace(cfg, maps=_maps_section(d["maps"], cfg))
         return cfg
 
-    def validate(self) -> ModelParams:
-        """Checks that need the model: it is physical, and the HBM can represent it."""
-        p = self.model.params()
+    def validate(self, p: ModelParams | None = None) -> ModelParams:
+        """Checks that need the model: it is physical (over the continuation range too), the HBM
+        can represent it, and the resources the study needs are within the rule of
+        ``gearhbm.study.resources``."""
+        p = self.model.params() if p is None else p
+        check_damping(p, self.model)
         q = p.mesh_ratio.denominator if p.n_mesh == 2 else 1
         needed = p.n_force_harmonics * q * self.hbm.period_multiple
         if needed > self.hbm.harmonics:
@@ -128,7 +159,26 @@ class StudyConfig:
                 layout.path(par, layout.pack(p))
             except ArgumentError as err:
                 raise ConfigError("continuation.parameter", par, err.valid) from None
+        self._check_resources(p, q)
         return p
+
+    def _check_resources(self, p: ModelParams, q: int) -> None:
+        hbm, cont = self.hbm, self.continuation
+        res.check_hbm("hbm", hbm.harmonics, hbm.time_points, p.n_mesh)
+        res.check_continuation(cont.options, p.n_mesh * (2 * hbm.harmonics + 1))
+        res.check_ds(cont.options, abs(cont.stop - cont.start))
+        res.check_stability(self.stability.options, q * hbm.period_multiple)
+        window = res.lambda_window(p.natural_frequencies())
+        if cont.parameter in LAMBDA_NAMES:
+            res.check_lambda("continuation.start", cont.start, window)
+            res.check_lambda("continuation.stop", cont.stop, window)
+        else:
+            res.check_lambda("continuation.Lambda", cont.Lambda, window)
+            check_parameter_range(p, cont.parameter, cont.start, cont.stop, hbm.smoothing > 0)
+        if self.ni is not None:
+            res.check_lambda("ni.start", self.ni.start, window)
+            res.check_lambda("ni.stop", self.ni.stop, window)
+            res.check_ni(self.ni.options, p.n_mesh, len(self.ni.grid()))
 
     def to_dict(self) -> dict:
         """The normalized study (defaults filled in), valid TOML content; from_dict inverts it."""

@@ -226,9 +226,9 @@ def build_cases(base: dict, specs, grid: dict, validate) -> tuple:
         name = patch.get("name", f"case{i + 1}")
         if not isinstance(name, str) or not _NAME.match(name):
             raise ConfigError(f"{where}.name", name, "1-64 characters from A-Z a-z 0-9 _ . + = -")
-        if name in seen:
-            raise ConfigError(f"{where}.name", name, "a name no other case has")
-        seen.add(name)
+        if name.lower() in seen:     # A and a are one folder on case-insensitive filesystems
+            raise ConfigError(f"{where}.name", name, "a name no other case has (ignoring upper and lower case)")
+        seen.add(name.lower())
         label = patch.get("label", name)
         if not isinstance(label, str):
             raise ConfigError(f"{where}.label", label, "a string (the legend text)")

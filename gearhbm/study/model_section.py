@@ -17,7 +17,10 @@ from gearhbm.model.gears import CONVENTIONS, GearData
 from gearhbm.model.params import ModelParams, as_fraction
 from gearhbm.model.stiffness import DEFAULT_SINGLE_PAIR_RATIO, contact_ratio_harmonics
 from gearhbm.study.build import STIFFNESS_KEYS, model_params
+from gearhbm.study.resources import MAX_HARMONICS
 from gearhbm.study.schema import Key, parse_keys, renamed
+
+HARMONIC_KEYS = ("mesh1_stiffness", "mesh2_stiffness", "force1_harmonics", "force2_harmonics")
 
 _EXPLICIT_NEEDS = "a value: an explicit model needs stiffness, damping, force and backlash (or use preset = ...)"
 _HARMONIC_PAIRS = {"type": "array", "items": {"type": "array", "items": {"type": "number"}}}
@@ -240,6 +243,10 @@ def _values(prefix: str, d: dict, scalars=()) -> dict:
             out[k] = v.number(f"{prefix}.{k}", x)
         elif k in STIFFNESS_KEYS and isinstance(x, dict):
             out[k] = stiffness_table(f"{prefix}.{k}", x)
+        elif k in HARMONIC_KEYS and isinstance(x, list) and len(x) > MAX_HARMONICS:
+            # hbm.harmonics must be >= the number of harmonics, and it is at most MAX_HARMONICS
+            raise ConfigError(f"{prefix}.{k}", f"{len(x)} harmonics", f"at most {MAX_HARMONICS} harmonics "
+                              f"(hbm.harmonics must carry them and is at most {MAX_HARMONICS})")
         else:
             out[k] = v.numbers(f"{prefix}.{k}", x)
     return out

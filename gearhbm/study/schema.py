@@ -26,6 +26,8 @@ class Key:
 
     ``required`` is the error text when the key is missing (None: optional, ``default`` is
     used). ``parse(name, value, values)`` replaces the type check for composite values.
+    ``limit(name, value, values)`` runs after the checks: the resource limit of a size-like key
+    (``gearhbm.study.resources``), whose message carries the memory or work estimate.
     ``omit_default``: ``to_dict`` leaves the key out at its default (so adding a key keeps the
     hashes of older studies). The ``*_doc`` texts override what the docs table derives.
     """
@@ -46,6 +48,7 @@ class Key:
     default_doc: str | None = None
     valid_doc: str | None = None
     json: dict | None = None
+    limit: object = None
 
 
 def _bound(b, values):
@@ -54,6 +57,13 @@ def _bound(b, values):
 
 def check_value(section: str, key: Key, value, values: dict):
     """One value checked against its declaration (`values`: the keys parsed before it)."""
+    out = _checked(section, key, value, values)
+    if key.limit is not None:
+        key.limit(f"{section}.{key.name}", out, values)
+    return out
+
+
+def _checked(section: str, key: Key, value, values: dict):
     name = f"{section}.{key.name}"
     if key.parse is not None:
         return key.parse(name, value, values)
@@ -165,12 +175,14 @@ def renamed(err: ArgumentError, mapping: dict, prefix: str | None = None) -> Con
 
 
 # --- sections whose keys are the fields of a library options class ---------------------------------
-def option_keys(cls, docs: dict) -> tuple:
+def option_keys(cls, docs: dict, limits: dict | None = None) -> tuple:
     """Keys of the TOML-representable fields of a dataclass of options, with declared docs.
 
     `docs` maps a field to its doc text, or to ``(doc, valid_doc)`` or ``(doc, valid_doc,
-    default_doc)``. The library class keeps its defaults and checks its ranges.
+    default_doc)``. The library class keeps its defaults and checks its ranges; `limits` maps
+    a field to its resource limit (``Key.limit``).
     """
+    limits = limits or {}
     out = []
     for f in dataclasses.fields(cls):
         if not f.init:
@@ -187,7 +199,8 @@ def option_keys(cls, docs: dict) -> tuple:
         doc, valid, default_doc = (doc, None, None) if isinstance(doc, str) else (tuple(doc) + (None,))[:3]
         typ = ("boolean" if isinstance(default, bool) else "integer" if isinstance(default, int) else
                "number" if isinstance(default, float) else "string" if isinstance(default, str) else "any")
-        out.append(Key(f.name, typ, default, doc, parse=_typed(typ), valid_doc=valid, default_doc=default_doc))
+        out.append(Key(f.name, typ, default, doc, parse=_typed(typ), valid_doc=valid, default_doc=default_doc,
+                       limit=limits.get(f.name)))
     return tuple(out)
 
 

@@ -7,6 +7,7 @@ and ranges; the declarations here add the doc text of the study-file reference.
 """
 from __future__ import annotations
 
+import re
 from dataclasses import field
 
 import numpy as np
@@ -17,6 +18,7 @@ from gearhbm.numerics.continuation import ContinuationOptions
 from gearhbm.numerics.floquet import FloquetOptions
 from gearhbm.numerics.hbm import AFT_RULES, check_aft
 from gearhbm.numerics.integrate import IntegrationOptions
+from gearhbm.study import resources as res
 from gearhbm.study.schema import Key, build_options, in_section, keys_to_dict, option_keys, parse_keys, section
 
 STUDY_KINDS = ("single", "cases", "bifurcation")
@@ -47,15 +49,18 @@ class StudySection:
 
 @section("hbm", (
     Key("harmonics", "integer", 3, "R, harmonics of the fundamental w0 = Lambda / (q m), with n = p/q. It must "
-        "also be >= J q m to carry J force harmonics", ge=1),
+        "also be >= J q m to carry J force harmonics", ge=1,
+        limit=lambda name, r, d: res.harmonics_key(name, r), valid_doc=f"1..{res.MAX_HARMONICS} (memory)"),
     Key("time_points", "integer", 512, "Q, AFT samples per period. The sampled dead zone has harmonics of "
         'every order: with `aft = "sampled"` the Fig. 2 case needs Q >= 512 at R = 3 (Q = 256 gives a zig-zag '
         'of folds at the lower mode-1 fold); with `aft = "resolved"` Q = 128 is as accurate',
-        ge=lambda d: 2 * d["harmonics"] + 1, valid_doc=">= 2R+1"),
+        ge=lambda d: 2 * d["harmonics"] + 1, valid_doc=">= 2R+1 (memory)",
+        limit=lambda name, q, d: res.time_points_key(name, q, d["harmonics"])),
     Key("smoothing", "number", 0.0, "eps of the smoothed dead zone. 0 is the exact dead zone", ge=0),
     Key("rms_harmonics", "integer", 3, "N in the paper's rms, p_rms = sqrt(sum_{r=1}^N A_r^2). It is capped at R",
-        ge=1),
-    Key("period_multiple", "integer", 1, "m: 1 for period-one motions, 2 for period-two, ...", ge=1),
+        ge=1, le=res.MAX_HARMONICS),
+    Key("period_multiple", "integer", 1, "m: 1 for period-one motions, 2 for period-two, ... The excitation "
+        "frequency Lambda is harmonic m of w0, so m <= R", ge=1, le=lambda d: d["harmonics"], valid_doc="1..R"),
     Key("aft", "string", "sampled", 'the AFT quadrature. `"sampled"`: the trapezoid rule on the Q samples. '
         '`"resolved"` (exact dead zone only): plus the crossing correction of `gearhbm.numerics.crossing`, which '
         "integrates the clearance exactly on the intervals where the sampled orbit crosses +-b; the residual "
@@ -79,6 +84,13 @@ class HbmSection:
         return keys_to_dict(self.FIELDS, self)
 
 
+# The forms of a continuation parameter's name (which of them the model has is checked with it).
+PARAMETER_NAME = re.compile(r"^(Lambda|Omega|eps|phase|gamma|Gamma|mesh_phase|b|backlash|kappa|damping_scale|"
+                            r"load_scale|[WC][1-9][1-9]|[bf][1-9]|f[1-9]_[cs][1-9][0-9]*|k[1-9]_[cs][1-9][0-9]*)$")
+PARAMETER_EXAMPLES = ("Lambda", "Omega", "phase", "mesh_phase", "backlash", "kappa", "damping_scale",
+                      "load_scale", "W11", "W12", "W21", "W22", "C11", "C12", "C21", "C22", "b1", "b2", "f1", "f2")
+
+
 def _continuation_lambda(name, value, values):
     if values["parameter"] in LAMBDA_NAMES:
         raise ConfigError(name, value, "absent when the continuation parameter is Lambda itself")
@@ -98,7 +110,8 @@ CONTINUATION_OPTIONS = option_keys(ContinuationOptions, {
     "corrector": ('`"newton"` (damped Newton), `"rootfinder"` (casadi.rootfinder) or `"ipopt"` (casadi.nlpsol)',
                   "`newton`, `rootfinder`, `ipopt`"),
     "locate": "refine special points; false only brackets them (the point before the change, `located = 0`)",
-    "locate_tol": ("width of the final bracket, on the arclength, of a located special point", "(0, 1]")})
+    "locate_tol": ("width of the final bracket, on the arclength, of a located special point", "(0, 1]")},
+    limits={"max_newton": res.max_newton_key})
 
 
 @section("continuation", (
@@ -128,6 +141,10 @@ class ContinuationSection:
                 raise ConfigError(f"continuation.{key.name}", None, key.required)
         own = {k: x for k, x in d.items() if k in cls.KEYS}
         values = parse_keys("continuation", cls.FIELDS, own, check=False)
+        if not PARAMETER_NAME.match(values["parameter"]):
+            raise ConfigError("continuation.parameter", values["parameter"], "a model parameter name such as "
+                              "Lambda, kappa, phase, b1, f1, W12, C11, damping_scale, load_scale"
+                              + v.suggest(values["parameter"], PARAMETER_EXAMPLES))
         if values["parameter"] not in LAMBDA_NAMES and values["Lambda"] is None:
             raise ConfigError("continuation.Lambda", None,
                               f"a mesh frequency > 0 (fixed while {values['parameter']} is continued)")
@@ -158,7 +175,8 @@ STABILITY_OPTIONS = option_keys(FloquetOptions, {
               "resolves the fastest linear mode",
     "threads": ("threads that compute the multipliers of a branch's points (one batched call; 0 = one per core, "
                 "or cores / N in each worker of `--jobs N`, or the `GEARHBM_THREADS` environment variable); "
-                "the numbers do not depend on it", ">= 0")})
+                "the numbers do not depend on it", f"0..{res.MAX_THREADS}")},
+    limits={"threads": res.threads_key, "steps": res.rk4_steps_key, "max_num_steps": res.step_limit_key})
 
 
 @section("stability", (
@@ -195,7 +213,9 @@ NI_OPTIONS = option_keys(IntegrationOptions, {
     "harmonics": ("harmonics of w0 whose amplitudes are written (`p1_A1`...)", ">= 1"),
     "rms_harmonics": ("harmonics in the rms (3 = the paper's)", ">= 1", "`hbm.rms_harmonics`"),
     "method": ("CVODES multistep method (the problem is not stiff)", "`adams`, `bdf`"),
-    "max_steps": ("CVODES step limit between two output points", ">= 100")})
+    "max_steps": ("CVODES step limit between two output points", ">= 100")},
+    limits={"harmonics": res.ni_harmonics_key, "rms_harmonics": res.ni_harmonics_key,
+            "max_steps": res.step_limit_key})
 
 
 def _ni_step(name, value, values):
@@ -271,6 +291,15 @@ def _figure_names(name, names, values):
     for k, x in names.items():
         if not isinstance(x, str) or not x or any(c in x for c in "/\\:") or x.startswith("."):
             raise ConfigError(f"{name}.{k}", x, "a file name without folder or extension")
+    files = {}
+    for k in FIGURE_IDS:         # equal ignoring case is one file on case-insensitive filesystems
+        stem = names.get(k, k)
+        other = files.get(stem.lower())
+        if other is not None:
+            key = k if k in names else other
+            raise ConfigError(f"{name}.{key}", names[key], f"a name no other figure has "
+                              f"(figure {other if key == k else k} is written to {stem!r} too)")
+        files[stem.lower()] = k
     return dict(names)
 
 
