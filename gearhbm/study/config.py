@@ -261,6 +261,8 @@ def read_toml(path: Path) -> dict:
         raise ConfigError(str(path), "unparsable", f"valid TOML ({err})") from None
     except (OSError, UnicodeDecodeError) as err:
         raise ConfigError(str(path), "unreadable", f"a readable UTF-8 text file ({err})") from None
+    except RecursionError:
+        raise ConfigError(str(path), "unparsable", "valid TOML nested at most a few hundred levels deep") from None
 
 
 def study_path(path) -> Path:
@@ -288,4 +290,6 @@ def loads_study(text: str) -> StudyConfig:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError("study.toml", "unparsable", f"valid TOML ({err})") from None
+    except RecursionError:
+        raise ConfigError("study.toml", "unparsable", "valid TOML nested at most a few hundred levels deep") from None
     return StudyConfig.from_dict(data)

@@ -19,6 +19,7 @@ MEMORY_LIMIT = 8 * GB           # bytes one stage may allocate (estimate)
 WORK_LIMIT = 10 ** 9            # elementary steps of one point (or one branch, for continuation)
 MAX_THREADS = 1024              # threads of the batched Floquet evaluation
 RK4_REFINE = 64                 # the largest step refinement of Floquet at low Lambda (2**6)
+MIN_STEP = 1e-12                # smallest continuation.ds_min
 LAMBDA_FACTOR = 1000.0          # Lambda within [w_min / 1000, 1000 w_max] of the natural frequencies
 
 
@@ -116,11 +117,14 @@ def check_continuation(opts: dict, n_unknowns: int) -> None:
 
 
 def check_ds(opts: dict, span: float) -> None:
-    """The arclength steps: ds_max at most the range (a longer step jumps past it)."""
-    top = max(span, 1e-9) * 10.0
+    """The arclength steps: ds_min above round-off, ds_max at most 10 ranges (a longer step jumps past it)."""
+    top = max(span * 10.0, 1.0)
+    if opts["ds_min"] < MIN_STEP:
+        raise ConfigError("continuation.ds_min", opts["ds_min"], f"a number >= {MIN_STEP:g} (smaller steps add "
+                          "nothing at double precision and let a stalled branch run without end)")
     if opts["ds_max"] > top:
         raise ConfigError("continuation.ds_max", opts["ds_max"], f"a number in (ds_min, {top:.3g}] "
-                          "(10 times the parameter range)")
+                          "(10 times the parameter range, or 1)")
 
 
 def check_stability(opts: dict, cycles: int) -> None:
