@@ -135,3 +135,34 @@ def test_grid_validation_is_fast():
     cfg = loads_study(text)
     assert len(cfg.cases) == 2000
     assert time.perf_counter() - t < 6.0          # 6.7 s before the cases shared their parsed sections
+
+
+def test_grid_product_counted_exactly():
+    axes = "\n".join(f"model.set.f{i} = {{start = 0.01, stop = 0.02, num = 100000}}" for i in (1, 2)) + \
+        "\nmodel.set.kappa = {start = 0.1, stop = 0.2, num = 100000}\n" \
+        "continuation.ds = {start = 0.001, stop = 0.002, num = 100000}\n"
+    err = refused(BASE + "[grid]\n" + axes)
+    assert err.field == "grid" and "at most 100000" in err.valid
+
+
+def test_maps_chart_step_bounded():
+    text = BASE + '[grid]\nmodel.set.kappa = [0.1, 0.2]\n[maps]\nchart = "model.set.kappa"\nchart_step = 1e-300\n'
+    assert refused(text).field == "maps.chart_step"
+
+
+def test_bifurcation_and_lambda_windows():
+    bif = BASE + "[bifurcation]\nstart = 0.5\nstop = 1.0\nstep = 0.01\nstart_from = \"rest\"\n"
+    assert loads_study(bif).bifurcation.stop == 1.0
+    assert refused(bif.replace("start = 0.5", "start = 1e-300")).field == "bifurcation.start"
+    assert refused(bif + "transient_periods = 1000000000000\n").field == "bifurcation.transient_periods"
+    assert refused(with_keys("ni", "start = 1.0", "stop = 1e300")).field == "ni.stop"
+
+
+def test_nlp_counts_bounded(tmp_path):
+    from gearhbm.study.optimization_schema import load_optimization
+    text = BASE.replace("stop = 1.4", "stop = 2.0") + '[design]\nvariables = [{name = "phase", lower = 0.0, ' \
+        'upper = 1.0}]\n[objective]\nband = [1.2, 1.8]\n[nlp]\nmax_iter = 1000000000\n'
+    (tmp_path / "study.toml").write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_optimization(tmp_path)
+    assert info.value.field == "nlp.max_iter" and "1..100000" in info.value.valid

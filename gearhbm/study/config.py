@@ -114,6 +114,7 @@ class StudyConfig:
         params = once("params", model_in, model.params)
         dof = once("validate", [model_in] + [d.get(s) for s in ("hbm", "continuation", "stability", "ni")],
                    lambda: cfg.validate(params)).n_mesh
+        window = res.lambda_window(params.natural_frequencies())
         if "verification" in d:
             if cfg.ni is None:
                 raise ConfigError("verification", d["verification"], "an [ni] section too (it checks HBM against NI)")
@@ -122,11 +123,15 @@ class StudyConfig:
         if "subharmonics" in d:
             cfg = dataclasses.replace(cfg, subharmonics=SubharmonicsSection.from_dict(d["subharmonics"], cont))
             sub = cfg.subharmonics          # R and Q double at each level
+            res.check_lambda("subharmonics.start", sub.start, window)
+            res.check_lambda("subharmonics.stop", sub.stop, window)
             res.check_hbm("subharmonics", sub.harmonics * 2 ** (sub.depth - 1), sub.time_points * 2 ** (sub.depth - 1),
                           dof)
         if study.kind == "bifurcation":
             cfg = dataclasses.replace(cfg, bifurcation=BifurcationSection.from_dict(d["bifurcation"]))
             bif = cfg.bifurcation
+            res.check_lambda("bifurcation.start", bif.start, window)
+            res.check_lambda("bifurcation.stop", bif.stop, window)
             if bif.overlay_depth:
                 scale = 2 ** (bif.overlay_depth - 1)
                 res.check_hbm("bifurcation", bif.overlay_harmonics * scale, bif.overlay_time_points * scale, dof,
@@ -240,7 +245,12 @@ def _maps_section(d: dict, cfg: StudyConfig) -> MapsSection:
     if cfg.kind != "cases":
         raise ConfigError("maps", d, 'absent unless study.kind = "cases" (maps are drawn over case axes)')
     n_mesh = cfg.params().n_mesh
-    return MapsSection.from_dict(d, case_axes(cfg.cases), numeric_columns(cfg.continuation.parameter, n_mesh))
+    maps = MapsSection.from_dict(d, case_axes(cfg.cases), numeric_columns(cfg.continuation.parameter, n_mesh))
+    span = max(abs(c.config.continuation.stop - c.config.continuation.start) for c in cfg.cases)
+    if span / maps.chart_step > res.MAX_CHART_CELLS:
+        raise ConfigError("maps.chart_step", maps.chart_step, f"a number >= {span / res.MAX_CHART_CELLS:.3g} "
+                          f"(at most {res.MAX_CHART_CELLS} Lambda cells over the range)")
+    return maps
 
 
 def _base_dict(d: dict) -> dict:

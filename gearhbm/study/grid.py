@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import re
 from dataclasses import dataclass
 
@@ -190,7 +191,7 @@ def grid_patches(grid: dict) -> list[dict]:
     fixed = [(p, v) for p, v in axes if isinstance(v, list)]
     random_axes = [(p, v) for p, v in axes if not isinstance(v, list)]
     draws = _samples(grid, random_axes)
-    total = len(draws) * int(np.prod([len(v) for _, v in fixed]))
+    total = len(draws) * math.prod(len(v) for _, v in fixed)      # exact (no int64 overflow)
     if total > MAX_CASES:
         raise ConfigError("grid", f"{total} cases", f"at most {MAX_CASES} cases")
     width = len(str(len(draws)))

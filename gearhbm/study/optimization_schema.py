@@ -16,9 +16,10 @@ from gearhbm.design.optimize import FORMULATIONS, HESSIANS, MEASURES, RESPONSES,
 from gearhbm.design.space import CONTACT_RATIO, DesignSpace, DesignVariable, design_from_baseline
 from gearhbm.errors import ArgumentError, ConfigError
 from gearhbm.io import sha256_text
+from gearhbm.study import resources as res
 from gearhbm.study.build import build_model
 from gearhbm.study.config import StudyConfig, read_toml, study_path
-from gearhbm.study.schema import Key, in_section, option_keys, parse_keys
+from gearhbm.study.schema import Key, check_value, in_section, option_keys, parse_keys
 from gearhbm.validation import check_keys, integer, number, string, table
 
 OPT_SECTIONS = ("design", "objective", "nlp", "grid")
@@ -54,7 +55,7 @@ OBJECTIVE = (
         "or `weighted` (by `weights`)", parse=_response, choices=RESPONSES),
     Key("weights", "list", (1.0, 1.0), "weights >= 0 of the mesh responses, one per mesh", parse=_weights,
         json={"type": "array", "items": {"type": "number", "minimum": 0}}),
-    Key("rms_harmonics", "integer", 3, "harmonics in the rms (3 = the paper's)", ge=1),
+    Key("rms_harmonics", "integer", 3, "harmonics in the rms (3 = the paper's)", ge=1, le=res.MAX_HARMONICS),
     Key("limits", "table", {}, '`{ p2_rms = 0.2 }`: peak limits (> 0) on another response',
         json={"type": "object", "additionalProperties": {"type": "number", "exclusiveMinimum": 0}}))
 
@@ -99,7 +100,8 @@ NLP = option_keys(NlpOptions, {
     "warm_ds_max": "`peaks`: largest step of the coarse warm-start continuation",
     "warm_tol": "`peaks`: Newton tolerance of the warm-start continuation",
     "verify_rounds": "`peaks`: verifications (with model corrections between them)",
-    "verify_tol": "`peaks`: accept when \\|verified - NLP\\| <= this * verified"})
+    "verify_tol": "`peaks`: accept when \\|verified - NLP\\| <= this * verified"},
+    limits=res.NLP_LIMITS)
 
 
 class OptimizationStudy:
@@ -151,6 +153,10 @@ def _objective(d: dict) -> Objective:
 
 def _nlp(d: dict) -> NlpOptions:
     check_keys("nlp", d, [k.name for k in NLP])
+    defaults = {k.name: k.default for k in NLP}
+    for key in NLP:             # types and counts checked; the values go to NlpOptions as written
+        if key.name in d:
+            check_value("nlp", key, d[key.name], {**defaults, **d})
     try:
         return NlpOptions(**d)
     except ArgumentError as err:

@@ -20,6 +20,8 @@ WORK_LIMIT = 10 ** 9            # elementary steps of one point (or one branch, 
 MAX_THREADS = 1024              # threads of the batched Floquet evaluation
 RK4_REFINE = 64                 # the largest step refinement of Floquet at low Lambda (2**6)
 MIN_STEP = 1e-12                # smallest continuation.ds_min
+MAX_CHART_CELLS = 100_000       # Lambda cells of the [maps] stability chart
+MAX_PERIODS = WORK_LIMIT // 1000  # periods integrated at one Lambda (~1000 CVODES steps each)
 LAMBDA_FACTOR = 1000.0          # Lambda within [w_min / 1000, 1000 w_max] of the natural frequencies
 
 
@@ -204,3 +206,22 @@ def ni_harmonics_key(name: str, h: int, values: dict) -> None:
     if 2 * h + 1 > samples:
         raise ConfigError(name, h, f"an integer 1..{(samples - 1) // 2} (2 {name.split('.')[-1]} + 1 <= "
                           f"ni.samples_per_period = {samples})")
+
+
+def int_range(lo: int, hi: int, what: str):
+    """Key.limit of a count whose library class checks no range: lo..hi, with why it stops at hi."""
+    def check(name: str, n: int, values: dict) -> None:
+        if not lo <= n <= hi:
+            raise ConfigError(name, n, f"an integer {lo}..{hi} ({what})")
+    return check
+
+
+# [nlp] of an optimization study: the NLP holds (grid_points + 2 max_peaks) harmonic balances.
+NLP_LIMITS = {
+    "grid_points": int_range(2, 1000, "each is a harmonic balance in the NLP"),
+    "max_peaks": int_range(1, 64, "each tracked peak is a harmonic balance in the NLP"),
+    "max_iter": int_range(1, 100000, "IPOPT iterations per NLP"),
+    "max_outer": int_range(1, 1000, "trust-region NLPs per start"),
+    "verify_rounds": int_range(1, 100, "each is a continuation over the band"),
+    "print_level": int_range(0, 12, "IPOPT's levels"),
+}
