@@ -92,29 +92,24 @@ class StudyConfig:
                               "or a [gears] table")
         if "continuation" not in d:
             raise ConfigError("continuation", None, "a [continuation] section with start and stop")
-        def once(name, inputs, make):
-            key = (name, json.dumps(inputs, sort_keys=True, default=repr))
-            if key not in memo:
-                memo[key] = make()
-            return memo[key]
-
-        hbm = once("hbm", d.get("hbm"), lambda: HbmSection.from_dict(d.get("hbm", {})))
-        cont = once("continuation", d["continuation"], lambda: ContinuationSection.from_dict(d["continuation"]))
+        once = _Memo(memo).once
+        hbm = once("hbm", (d.get("hbm"),), lambda: HbmSection.from_dict(d.get("hbm", {})))
+        cont = once("continuation", (d["continuation"],), lambda: ContinuationSection.from_dict(d["continuation"]))
         study = StudySection.from_dict(d.get("study", {}))
         study = dataclasses.replace(study, kind=_study_kind(d, study))
-        model_in = [d.get("model", {}), d.get("gears")]
+        model_in = (d.get("model", {}), d.get("gears"))
         model = once("model", model_in, lambda: ModelSection.from_dict(d.get("model", {}), d.get("gears")))
         cfg = cls(study=study, model=model, hbm=hbm, continuation=cont,
-                  stability=once("stability", d.get("stability"),
+                  stability=once("stability", (d.get("stability"),),
                                  lambda: StabilitySection.from_dict(d.get("stability", {}))),
-                  ni=once("ni", [d.get("ni"), d.get("hbm"), d["continuation"]],
+                  ni=once("ni", (d.get("ni"), d.get("hbm"), d["continuation"]),
                           lambda: NiSection.from_dict(d["ni"], cont, hbm)) if "ni" in d else None,
-                  figures=once("figures", d.get("figures"), lambda: FiguresSection.from_dict(d.get("figures", {}))),
+                  figures=once("figures", (d.get("figures"),), lambda: FiguresSection.from_dict(d.get("figures", {}))),
                   path=path)
         params = once("params", model_in, model.params)
-        dof = once("validate", [model_in] + [d.get(s) for s in ("hbm", "continuation", "stability", "ni")],
-                   lambda: cfg.validate(params)).n_mesh
-        window = res.lambda_window(params.natural_frequencies())
+        window = once("model checks", model_in, lambda: _model_checks(params, model))
+        dof = once("validate", model_in + tuple(d.get(s) for s in ("hbm", "continuation", "stability", "ni")),
+                   lambda: cfg.validate(params, window)).n_mesh
         if "verification" in d:
             if cfg.ni is None:
                 raise ConfigError("verification", d["verification"], "an [ni] section too (it checks HBM against NI)")
@@ -146,12 +141,17 @@ class StudyConfig:
             cfg = dataclasses.replace(cfg, maps=_maps_section(d["maps"], cfg))
         return cfg
 
-    def validate(self, p: ModelParams | None = None) -> ModelParams:
+    def validate(self, p: ModelParams | None = None, window: tuple | None = None) -> ModelParams:
         """Checks that need the model: it is physical (over the continuation range too), the HBM
         can represent it, and the resources the study needs are within the rule of
-        ``gearhbm.study.resources``."""
+        ``gearhbm.study.resources``.
+
+        `p` and `window` (its Lambda window): the model when the caller has built and checked it
+        (the cases of a grid share it).
+        """
         p = self.model.params() if p is None else p
-        check_damping(p, self.model)
+        if window is None:
+            window = _model_checks(p, self.model)
         q = p.mesh_ratio.denominator if p.n_mesh == 2 else 1
         needed = p.n_force_harmonics * q * self.hbm.period_multiple
         if needed > self.hbm.harmonics:
@@ -164,16 +164,15 @@ class StudyConfig:
                 layout.path(par, layout.pack(p))
             except ArgumentError as err:
                 raise ConfigError("continuation.parameter", par, err.valid) from None
-        self._check_resources(p, q)
+        self._check_resources(p, q, window)
         return p
 
-    def _check_resources(self, p: ModelParams, q: int) -> None:
+    def _check_resources(self, p: ModelParams, q: int, window: tuple) -> None:
         hbm, cont = self.hbm, self.continuation
         res.check_hbm("hbm", hbm.harmonics, hbm.time_points, p.n_mesh)
         res.check_continuation(cont.options, p.n_mesh * (2 * hbm.harmonics + 1))
         res.check_ds(cont.options, abs(cont.stop - cont.start))
         res.check_stability(self.stability.options, q * hbm.period_multiple)
-        window = res.lambda_window(p.natural_frequencies())
         if cont.parameter in LAMBDA_NAMES:
             res.check_lambda("continuation.start", cont.start, window)
             res.check_lambda("continuation.stop", cont.stop, window)
@@ -183,7 +182,7 @@ class StudyConfig:
         if self.ni is not None:
             res.check_lambda("ni.start", self.ni.start, window)
             res.check_lambda("ni.stop", self.ni.stop, window)
-            res.check_ni(self.ni.options, p.n_mesh, len(self.ni.grid()))
+            res.check_ni(self.ni.options, p.n_mesh)
 
     def to_dict(self) -> dict:
         """The normalized study (defaults filled in), valid TOML content; from_dict inverts it."""
@@ -223,6 +222,38 @@ class StudyConfig:
     @property
     def directory(self) -> Path | None:
         return None if self.path is None else self.path.parent
+
+
+class _Memo:
+    """Parsed sections and models by their input tables (shared by the cases of one grid).
+
+    A case's patch replaces only the tables it changes; the others are the base's own objects,
+    found by identity, so only changed tables are compared by their JSON text.
+    """
+
+    def __init__(self, store: dict):
+        self.store = store
+
+    def once(self, name: str, parts: tuple, make):
+        fast = (name,) + tuple(id(x) for x in parts)
+        hit = self.store.get(fast)
+        if hit is not None and all(a is b for a, b in zip(hit[0], parts)):
+            return hit[1]
+        ids = ("json",) + fast[1:]
+        text = self.store.get(ids)
+        if text is None or not all(a is b for a, b in zip(text[0], parts)):
+            text = self.store[ids] = (parts, json.dumps(parts, sort_keys=True, default=repr))
+        key = (name, text[1])
+        if key not in self.store:
+            self.store[key] = make()
+        self.store[fast] = (parts, self.store[key])       # parts kept, so their ids stay theirs
+        return self.store[key]
+
+
+def _model_checks(p: ModelParams, sec: ModelSection) -> tuple:
+    """Checks of the model alone (its damping); returns its Lambda window."""
+    check_damping(p, sec)
+    return res.lambda_window(p.natural_frequencies())
 
 
 def _study_kind(d: dict, study: StudySection) -> str:

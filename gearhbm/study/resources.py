@@ -143,7 +143,7 @@ def check_stability(opts: dict, cycles: int) -> None:
         raise ConfigError("stability.threads", opts["threads"], f"an integer 0..{MAX_THREADS} (0: one per core)")
 
 
-def check_ni(opts: dict, dof: int, points: int) -> None:
+def check_ni(opts: dict, dof: int) -> None:
     """The recorded window (memory) and the periods integrated at each Lambda (work)."""
     window = max(opts["record_periods"], opts["max_period"])
     samples = float(opts["samples_per_period"]) * window
@@ -163,7 +163,6 @@ def check_ni(opts: dict, dof: int, points: int) -> None:
     if opts["max_steps"] > WORK_LIMIT:
         raise work_error("ni.max_steps", opts["max_steps"], f"an integer 100..{WORK_LIMIT}",
                          float(opts["max_steps"]), "one output interval")
-    del points
 
 
 def lambda_window(frequencies) -> tuple[float, float]:
