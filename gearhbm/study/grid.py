@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import re
 from dataclasses import dataclass
 
@@ -190,7 +191,7 @@ def grid_patches(grid: dict) -> list[dict]:
     fixed = [(p, v) for p, v in axes if isinstance(v, list)]
     random_axes = [(p, v) for p, v in axes if not isinstance(v, list)]
     draws = _samples(grid, random_axes)
-    total = len(draws) * int(np.prod([len(v) for _, v in fixed]))
+    total = len(draws) * math.prod(len(v) for _, v in fixed)      # exact (no int64 overflow)
     if total > MAX_CASES:
         raise ConfigError("grid", f"{total} cases", f"at most {MAX_CASES} cases")
     width = len(str(len(draws)))
@@ -226,9 +227,9 @@ def build_cases(base: dict, specs, grid: dict, validate) -> tuple:
         name = patch.get("name", f"case{i + 1}")
         if not isinstance(name, str) or not _NAME.match(name):
             raise ConfigError(f"{where}.name", name, "1-64 characters from A-Z a-z 0-9 _ . + = -")
-        if name in seen:
-            raise ConfigError(f"{where}.name", name, "a name no other case has")
-        seen.add(name)
+        if name.lower() in seen:     # A and a are one folder on case-insensitive filesystems
+            raise ConfigError(f"{where}.name", name, "a name no other case has (ignoring upper and lower case)")
+        seen.add(name.lower())
         label = patch.get("label", name)
         if not isinstance(label, str):
             raise ConfigError(f"{where}.label", label, "a string (the legend text)")
