@@ -1,11 +1,11 @@
 """The ``gearhbm`` command.
 
-    gearhbm run DIR [--only hbm|ni|figures] [--force] [--quiet] [--jobs N | --scheduler tcp://HOST:PORT]
+    gearhbm run DIR [--only STAGE] [--force] [--quiet] [--jobs N | --scheduler tcp://HOST:PORT]
     gearhbm info DIR | STUDY_TOML | PRESET [--convention paper|physical] [--json]
     gearhbm check DIR [DIR ...]
     gearhbm verify DIR [--rtol 1e-6]
     gearhbm list [--studies DIR]
-    gearhbm optimize DIR [--force] [--quiet]
+    gearhbm optimize DIR [--force] [--quiet]         (an alias of gearhbm run)
 
 Exit codes: 0 success, 1 a stage failed or verification found differences, 2 invalid input
 (a bad study file: one line on stderr naming the field, nothing written), 130 interrupted.
@@ -17,8 +17,9 @@ import json
 import sys
 from pathlib import Path
 
-from gearhbm import __version__
 from gearhbm.errors import ConfigError, GearHBMError
+from gearhbm.study.stages.registry import only_choices
+from gearhbm.version import __version__
 
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -107,12 +108,8 @@ def _cmd_info(args) -> int:
 
 # --- run / check / verify ---------------------------------------------------------------------------
 def _cmd_run(args) -> int:
-    from gearhbm.study.optimization import cli_optimize
-    from gearhbm.study.optimization_schema import is_optimization_study
-    if is_optimization_study(args.directory):     # `gearhbm run` on an optimization study optimizes
-        return cli_optimize(args.directory, force=args.force, quiet=args.quiet)
+    from gearhbm.study.executors import make_executor
     from gearhbm.study.runner import MANIFEST, run_study, stage_summary
-    from gearhbm.study.cases import make_executor
     if args.jobs < 1:
         raise ConfigError("--jobs", args.jobs, "an integer >= 1")
     executor = make_executor(args.jobs, args.scheduler) if args.scheduler else None
@@ -122,6 +119,8 @@ def _cmd_run(args) -> int:
         print(f"{manifest['study'].get('name') or args.directory}: {manifest['status']} "
               f"in {manifest['wall_time_s']:.1f} s")
         print("\n".join(stage_summary(manifest)))
+        if "summary" in manifest and isinstance(manifest["summary"], dict):
+            print(json.dumps(manifest["summary"], indent=1, default=str))
     failed = [k for k, v in manifest["stages"].items() if v.get("status") == "failed"]
     if failed:
         _err(f"stage(s) {', '.join(failed)} failed; details in {Path(args.directory) / MANIFEST}")
@@ -130,25 +129,23 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_check(args) -> int:
-    from gearhbm.study.runner import check_study
-    from gearhbm.study.optimization_schema import is_optimization_study, load_optimization
+    from gearhbm.study.runner import check_study, planned_stages
     for d in args.directories:
-        if is_optimization_study(d):
-            st = load_optimization(d)
+        cfg = check_study(d)
+        if cfg.kind == "optimization":
+            st = cfg.optimization
             names = ", ".join(v.name for v in st.variables)
             print(f"{st.path}: ok (optimization of {names} over Lambda {st.objective.band[0]:g}.."
                   f"{st.objective.band[1]:g}, {len(st.starts)} start(s))")
             continue
-        cfg = check_study(d)
         p = cfg.params()
-        from gearhbm.study.runner import _plan
-        stages = _plan(cfg, None)     # the same list `gearhbm run` would run
+        stages = planned_stages(cfg)          # the same list `gearhbm run` would run
         c = cfg.continuation
         if cfg.kind == "cases":
-            stages = [case.stage for case in cfg.cases] + (["figures"] if cfg.figures.enabled else [])
+            stages = [case.stage for case in cfg.cases] + [s for s in stages if not s.startswith("case:")]
         elif cfg.kind == "bifurcation":
-            stages = [f"bifurcation {cfg.bifurcation.start:g}..{cfg.bifurcation.stop:g} "
-                      f"in {cfg.bifurcation.chunks} chunk(s)"]
+            stages = [f"{s} ({cfg.bifurcation.chunks} chunk(s), {cfg.bifurcation.start:g}.."
+                      f"{cfg.bifurcation.stop:g})" if s == "chunk:*" else s for s in stages]
         print(f"{cfg.path}: ok ({p.n_mesh} mesh(es), R = {cfg.hbm.harmonics}, Q = {cfg.hbm.time_points}"
               f"{' (resolved AFT)' if cfg.hbm.aft == 'resolved' else ''}, "
               f"{c.parameter} {c.start:g}..{c.stop:g}; stages {', '.join(stages)})")
@@ -156,7 +153,7 @@ def _cmd_check(args) -> int:
 
 
 def _cmd_verify(args) -> int:
-    from gearhbm.study.runner import verify_study
+    from gearhbm.study.verify import verify_study
     if args.jobs < 1:
         raise ConfigError("--jobs", args.jobs, "an integer >= 1")
     report = verify_study(args.directory, rtol=args.rtol, progress=not args.quiet, jobs=args.jobs)
@@ -171,7 +168,7 @@ def _cmd_verify(args) -> int:
 
 def _cmd_list(args) -> int:
     from gearhbm.model import parameter_sets
-    from gearhbm.study.runner import MANIFEST, find_studies
+    from gearhbm.study.runner import MANIFEST, find_studies, load_config
     print("presets:")
     for name in parameter_sets.available():
         print(f"  {name:28s} {parameter_sets.describe(name)}")
@@ -188,10 +185,7 @@ def _cmd_list(args) -> int:
                 status = "unreadable manifest"
         desc = ""
         try:
-            from gearhbm.study.config import load_study
-            from gearhbm.study.optimization_schema import is_optimization_study, load_optimization
-            cfg = load_optimization(d).base if is_optimization_study(d) else load_study(d)
-            desc = cfg.study.description
+            desc = load_config(d).study.description
         except ConfigError as err:
             desc = f"INVALID: {err}"
         print(f"  {d.name:32s} [{status}] {desc}")
@@ -199,8 +193,9 @@ def _cmd_list(args) -> int:
 
 
 def _cmd_optimize(args) -> int:
-    from gearhbm.study.optimization import cli_optimize
-    return cli_optimize(args.directory, force=args.force, quiet=args.quiet)
+    """``gearhbm optimize DIR``: kept as an alias of ``gearhbm run DIR``."""
+    args.only, args.jobs, args.scheduler = None, 1, None
+    return _cmd_run(args)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -211,7 +206,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="run a study folder (study.toml -> results/, figures/, manifest.json)")
     r.add_argument("directory", help="study folder holding study.toml")
-    r.add_argument("--only", choices=("hbm", "ni", "figures"), help="run only this part")
+    r.add_argument("--only", choices=only_choices(), help="run only this stage (and redraw the figures)")
     r.add_argument("--force", action="store_true", help="recompute even up-to-date stages")
     r.add_argument("--quiet", action="store_true", help="no progress or summary output")
     r.add_argument("--jobs", "-j", type=int, default=1,

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gearhbm.numerics.poincare import detect_period, poincare_sweep, state_from_coefficients, upper_state
-from gearhbm.study.cases import SerialExecutor
+from gearhbm.study.executors import SerialExecutor
 from gearhbm.study.grid import grid_patches
 from gearhbm.cli import main
 from gearhbm.study.config import loads_study
@@ -271,7 +271,7 @@ panels = [[0.8, 0.9], [0.9, 1.0]]
     d = write(tmp_path, text)
     assert main(["run", str(d), "--jobs", "2", "--quiet"]) == 0
     assert statuses(d) == {"hbm": "completed", "chunk:1": "completed", "chunk:2": "completed",
-                           "figures": "completed"}
+                           "merge": "completed", "figures": "completed"}
     from gearhbm.io import read_csv
     per = read_csv(d / "results" / "bifurcation.csv")
     pts = read_csv(d / "results" / "poincare.csv")
@@ -332,7 +332,7 @@ def test_new_keys_are_documented():
 
 
 def test_verify_reruns_every_case_and_names_the_file_that_changed(tmp_path):
-    from gearhbm.study.runner import verify_study
+    from gearhbm.study.verify import verify_study
     from gearhbm.io import read_csv
     d = write(tmp_path, CASES)
     run_study(d, progress=False, executor=SerialExecutor())

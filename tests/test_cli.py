@@ -71,10 +71,10 @@ def test_run_rerun_verify_through_the_cli(tmp_path, capsys):
 
 
 def test_failed_stage_exits_1(tmp_path, capsys, monkeypatch):
-    import gearhbm.study.runner as study_mod
+    import gearhbm.numerics.continuation as continuation_module
     def boom(*a, **k):
         raise RuntimeError("no")
-    monkeypatch.setattr(study_mod, "_run_hbm", boom)
+    monkeypatch.setattr(continuation_module, "continuation", boom)
     d = write_study(tmp_path / "s", TINY.split("[ni]")[0] + "[figures]\nenabled = false\n")
     assert main(["run", str(d), "--quiet"]) == 1
     err = capsys.readouterr()[1]

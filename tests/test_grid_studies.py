@@ -8,8 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gearhbm.study import cases
-from gearhbm.study.cases import SerialExecutor
+from gearhbm.study.executors import DaskExecutor, SerialExecutor, make_executor
 from gearhbm.study.grid import grid_patches
 from gearhbm.study.config import loads_study
 from gearhbm.errors import ConfigError
@@ -112,17 +111,26 @@ def test_unstable_bands_and_stable_count_on_a_synthetic_branch():
 
 
 # --- running grids ------------------------------------------------------------------------------------
-def test_grid_summary_maps_and_a_failing_case(tmp_path, monkeypatch):
-    real = cases.compute_case
+class HookedExecutor(SerialExecutor):
+    """Runs each task in this process after ``before(args)`` (a case task's args[2] is its name)."""
 
-    def flaky(config, folder, name, *rest):
-        if name == "kappa=0.2_backlash=_1.0_":
+    def __init__(self, before):
+        self.before = before
+
+    def submit(self, fn, *args):
+        def task(*a):
+            self.before(a)
+            return fn(*a)
+        return super().submit(task, *args)
+
+
+def test_grid_summary_maps_and_a_failing_case(tmp_path):
+    def flaky(args):
+        if args[2] == "kappa=0.2_backlash=_1.0_":
             raise RuntimeError("boom")
-        return real(config, folder, name, *rest)
 
-    monkeypatch.setattr(cases, "compute_case", flaky)
     d = write(tmp_path / "s", GRID)
-    m = run_study(d, progress=False, executor=SerialExecutor())
+    m = run_study(d, progress=False, executor=HookedExecutor(flaky))
     st = m["stages"]
     assert m["status"] == "failed"
     assert st["case:kappa=0.2_backlash=_1.0_"]["status"] == "failed"
@@ -138,28 +146,25 @@ def test_grid_summary_maps_and_a_failing_case(tmp_path, monkeypatch):
     for f in ("map_p1_peak_rms_stable.png", "map_unstable_width.png", "stability_chart.png"):
         assert (d / "figures" / f).is_file()
     # the failed case is retried on the next run, the others are skipped
-    monkeypatch.setattr(cases, "compute_case", real)
     m = run_study(d, progress=False, executor=SerialExecutor())
     assert m["status"] == "completed"
     assert [v["status"] for k, v in m["stages"].items() if k.startswith("case:")].count("completed") == 1
 
 
-def test_an_interrupted_grid_resumes_without_recomputing(tmp_path, monkeypatch):
+def test_an_interrupted_grid_resumes_without_recomputing(tmp_path):
     ref = write(tmp_path / "ref", GRID)
     run_study(ref, progress=False, executor=SerialExecutor(), figures=False)
 
-    real, calls = cases.compute_case, []
+    calls = []
 
-    def interrupt_after_three(*args):
+    def interrupt_after_three(args):
         if len(calls) == 3:
             raise KeyboardInterrupt
         calls.append(args[2])
-        return real(*args)
 
-    monkeypatch.setattr(cases, "compute_case", interrupt_after_three)
     d = write(tmp_path / "s", GRID)
     with pytest.raises(KeyboardInterrupt):
-        run_study(d, progress=False, executor=SerialExecutor(), figures=False)
+        run_study(d, progress=False, executor=HookedExecutor(interrupt_after_three), figures=False)
     st = stages(d)
     assert [st[f"case:{n}"]["status"] for n in calls] == ["completed"] * 3
     assert sum(v["status"] == "interrupted" for v in st.values()) == 3
@@ -168,8 +173,7 @@ def test_an_interrupted_grid_resumes_without_recomputing(tmp_path, monkeypatch):
     assert not list((d / "results").rglob(".*.tmp"))                      # no half-written file
 
     done, calls[:] = list(calls), []
-    monkeypatch.setattr(cases, "compute_case", lambda *a: calls.append(a[2]) or real(*a))
-    run_study(d, progress=False, executor=SerialExecutor(), figures=False)
+    run_study(d, progress=False, executor=HookedExecutor(lambda a: calls.append(a[2])), figures=False)
     assert len(calls) == 3 and not set(calls) & set(done)                   # none recomputed
     assert (d / "results" / "summary.csv").read_bytes() == (ref / "results" / "summary.csv").read_bytes()
     for c in loads_study(GRID).cases:
@@ -184,7 +188,7 @@ def test_the_same_grid_on_a_dask_local_cluster_gives_the_same_bytes(tmp_path):
     d = write(tmp_path / "dask", GRID)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp", host="127.0.0.1",
                                   dashboard_address=None) as cluster, distributed.Client(cluster, timeout=30) as client:
-        m = run_study(d, progress=False, executor=cases.DaskExecutor(client=client), figures=False)
+        m = run_study(d, progress=False, executor=DaskExecutor(client=client), figures=False)
     assert m["status"] == "completed"
     assert (d / "results" / "summary.csv").read_bytes() == (local / "results" / "summary.csv").read_bytes()
     for c in loads_study(GRID).cases:
@@ -194,5 +198,5 @@ def test_the_same_grid_on_a_dask_local_cluster_gives_the_same_bytes(tmp_path):
 
 def test_a_bad_scheduler_address_is_a_config_error():
     with pytest.raises(ConfigError) as e:
-        cases.make_executor(1, "localhost:8786")
+        make_executor(1, "localhost:8786")
     assert e.value.field == "--scheduler" and "tcp://HOST:PORT" in str(e.value)

@@ -10,11 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gearhbm.study import runner as study_mod
+import gearhbm.numerics.integrate as integrate
 from gearhbm.errors import ConfigError
 from gearhbm.io import read_csv, sha256_file
 from gearhbm.progress import Progress
-from gearhbm.study.runner import compare_tables, run_study, verify_study
+from gearhbm.study.manifest import StudyError
+from gearhbm.study.runner import run_study
+from gearhbm.study.verify import compare_tables, verify_study
 from study_snippets import GEAR_PAIR_MODEL, coarse_numerics
 
 # One mesh, R = 2, coarse everything: the whole pipeline in well under a second.
@@ -235,7 +237,7 @@ def test_failing_stage_keeps_earlier_files_and_is_recorded(tmp_path, monkeypatch
 
     def boom(*args, **kwargs):
         raise RuntimeError("integrator exploded")
-    monkeypatch.setattr(study_mod, "_run_ni", boom)
+    monkeypatch.setattr(integrate, "sweep", boom)
     m = run_study(d, progress=False)
     assert m["status"] == "failed"
     assert m["stages"]["hbm"]["status"] == "completed"
@@ -246,8 +248,8 @@ def test_failing_stage_keeps_earlier_files_and_is_recorded(tmp_path, monkeypatch
         assert sha256_file(d / rel) == digest
     assert not (d / "results/sweep_up.csv").exists()
     assert no_tmp_files(d)
-    with pytest.raises(study_mod.StudyError):
-        run_study(d, progress=False, throw=True)
+    with pytest.raises(StudyError):
+        run_study(d, progress=False, on_failure="raise")
     # Once the fault is gone, only the failed stages run.
     monkeypatch.undo()
     m = run_study(d, progress=False)

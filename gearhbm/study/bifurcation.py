@@ -15,7 +15,8 @@ workers ran them.
 Files: ``results/branch.*`` (the HBM start branch), ``results/chunks/chunk_<k>_periods.csv`` and
 ``_poincare.csv`` per chunk, merged into ``results/bifurcation.csv`` (Lambda, period, p1_min,
 p1_max, n_distinct) and ``results/poincare.csv`` (long format: Lambda, k, p1, p2, v1, v2) when the
-figures are drawn.
+merge stage runs; the HB overlay (period-1 branch and the period-2, 4 branches switched from it)
+goes to ``results/overlay_branches.csv`` (the overlay stage). The figures stage only reads them.
 """
 from __future__ import annotations
 
@@ -24,13 +25,17 @@ from pathlib import Path
 
 import numpy as np
 
-from gearhbm.io import read_csv, sha256_file, sha256_text, write_csv
+from gearhbm import plotting
+from gearhbm.io import atomic_write_bytes, read_csv, sha256_file, write_csv
+from gearhbm.numerics.branch_switching import subharmonic_branches
+from gearhbm.numerics.poincare import poincare_sweep, upper_state
 from gearhbm.progress import log
+from gearhbm.results.records import Branch
+from gearhbm.study.config import StudyConfig, build_model
 
 RESULTS = "results"
-
-
-from gearhbm.numerics.poincare import poincare_sweep, upper_state
+MERGED = (f"{RESULTS}/bifurcation.csv", f"{RESULTS}/poincare.csv")
+OVERLAY = f"{RESULTS}/overlay_branches.csv"
 
 
 def chunk_grids(bif) -> list[np.ndarray]:
@@ -54,23 +59,9 @@ def _tables(res: dict, n_mesh: int) -> tuple[dict, dict]:
     return periods, points
 
 
-# --- tasks (run in workers through gearhbm.cases) ----------------------------------------------------
-def compute_start_branch(config: dict, directory: str) -> dict:
-    """The HBM branch the chunks start from (results/branch.*)."""
-    from gearhbm.study.config import StudyConfig
-    from gearhbm.study.runner import _run_hbm
-    t0 = time.perf_counter()
-    cfg = StudyConfig.from_dict(config)
-    info, outs, outcome = _run_hbm(cfg, Path(directory), False)
-    d = Path(directory)
-    return {"status": outcome, "info": {"hbm": info}, "outputs": {r: sha256_file(d / r) for r in outs},
-            "wall_time_s": round(time.perf_counter() - t0, 3)}
-
-
+# --- tasks (run in workers through gearhbm.study.executors) -----------------------------------------
 def compute_chunk(config: dict, directory: str, k: int, lams: list, show: bool = True) -> dict:
     """One chunk of the bifurcation diagram into results/chunks/chunk_<k>_*.csv."""
-    from gearhbm.study.config import StudyConfig, build_model
-    from gearhbm.results.records import Branch
     t0 = time.perf_counter()
     cfg = StudyConfig.from_dict(config)
     bif = cfg.bifurcation
@@ -100,25 +91,7 @@ def compute_chunk(config: dict, directory: str, k: int, lams: list, show: bool =
             "outputs": {r: sha256_file(d / r) for r in outs}, "wall_time_s": round(time.perf_counter() - t0, 3)}
 
 
-def bifurcation_phases(cfg, directory: Path, show: bool = True) -> list[list]:
-    """[[start branch task], [chunk tasks]]: the chunks need the branch first (``show``: the
-    chunks report their progress)."""
-    from gearhbm.study.cases import Task
-    bif = cfg.bifurcation
-    conf = cfg.to_dict()
-    phases = []
-    hbm_hash = cfg.section_hash("model", "hbm", "continuation", "stability")
-    if bif.start_from == "hbm_upper":
-        phases.append([Task("hbm", hbm_hash, compute_start_branch, (conf, str(directory)))])
-    chunks = []
-    for k, g in enumerate(chunk_grids(bif), 1):
-        h = sha256_text(f"{hbm_hash if bif.start_from == 'hbm_upper' else ''}|{bif.to_dict()}|{k}|"
-                        f"{cfg.section_hash('model')}")
-        chunks.append(Task(f"chunk:{k}", h, compute_chunk, (conf, str(directory), k, g.tolist(), show)))
-    phases.append(chunks)
-    return phases
-
-
+# --- merge, overlay, figure ------------------------------------------------------------------------
 def merged_tables(cfg, directory: Path) -> tuple[dict, dict]:
     """All chunks' periods and Poincare points, sorted by Lambda."""
     per, pts = [], []
@@ -133,37 +106,33 @@ def merged_tables(cfg, directory: Path) -> tuple[dict, dict]:
     return cat(per, "Lambda"), cat(pts, "Lambda")
 
 
-def _overlay_branches(cfg, directory: Path) -> dict:
+def write_merged(cfg, directory: Path) -> tuple[list[str], tuple[dict, dict]]:
+    """results/bifurcation.csv and poincare.csv from the chunks."""
+    periods, points = merged_tables(cfg, directory)
+    write_csv(directory / MERGED[0], periods)
+    write_csv(directory / MERGED[1], points)
+    return list(MERGED), (periods, points)
+
+
+def overlay_branches(cfg, directory: Path) -> dict:
     """The start branch and the period-2 (4, ...) branches switched from its period doublings
-    inside the diagram's range, as Poincare values p(t = k T) (issue: overlay on Fig. 12)."""
-    from gearhbm.numerics.branch_switching import subharmonic_branches
-    from gearhbm.study.config import build_model
-    from gearhbm.results.records import Branch
-    from gearhbm.plotting import poincare_table
+    inside the diagram's range, as Poincare values p(t = k T) (the HB overlay of Fig. 12)."""
     bif = cfg.bifurcation
     model = build_model(cfg)
     p1 = Branch.load(directory / RESULTS / "branch")
     subs = subharmonic_branches(model, p1, harmonics=bif.overlay_harmonics, time_points=bif.overlay_time_points,
                                 depth=bif.overlay_depth, bounds=(bif.start, bif.stop),
                                 stability=cfg.stability.make_options(), both=False)
-    return poincare_table([p1] + [b for b in subs if len(b) > 1])
+    return plotting.poincare_table([p1] + [b for b in subs if len(b) > 1])
 
 
-def draw_bifurcation_figures(cfg, directory: Path) -> list[str]:
-    """Merge the chunks into results/bifurcation.csv and poincare.csv; draw Fig. 12."""
-    from gearhbm import plotting
-    from gearhbm.io import atomic_write_bytes
-    periods, points = merged_tables(cfg, directory)
-    outs = [f"{RESULTS}/bifurcation.csv", f"{RESULTS}/poincare.csv"]
-    write_csv(directory / outs[0], periods)
-    write_csv(directory / outs[1], points)
-    overlay = None
+def draw_bifurcation_figure(cfg, directory: Path, overlay: bool) -> list[str]:
+    """Fig. 12 from results/bifurcation.csv, poincare.csv (and overlay_branches.csv)."""
+    periods = read_csv(directory / MERGED[0])
+    points = read_csv(directory / MERGED[1])
+    table = read_csv(directory / OVERLAY) if overlay else None
     bif = cfg.bifurcation
-    if bif.overlay_depth > 0 and (directory / RESULTS / "branch.npz").is_file():
-        overlay = _overlay_branches(cfg, directory)
-        write_csv(directory / RESULTS / "overlay_branches.csv", overlay)
-        outs.append(f"{RESULTS}/overlay_branches.csv")
-    fig = plotting.figure_bifurcation(periods, points, panels=bif.panels, title=cfg.study.name, overlay=overlay)
+    fig = plotting.figure_bifurcation(periods, points, panels=bif.panels, title=cfg.study.name, overlay=table)
     rel = f"figures/{cfg.figures.names.get('bifurcation', 'bifurcation')}.{cfg.figures.format}"
     atomic_write_bytes(directory / rel, plotting.figure_bytes(fig, cfg.figures.format, cfg.figures.dpi))
-    return outs + [rel]
+    return [rel]

@@ -21,6 +21,7 @@ from gearhbm.numerics import branch_switching as bs
 from gearhbm.numerics import subharmonic as sh
 from gearhbm.numerics.floquet import Floquet, FloquetOptions
 from gearhbm.numerics.hbm import HarmonicBalance
+from gearhbm import plotting
 from gearhbm.io import atomic_write_bytes, read_csv, write_csv, write_json, write_rows_csv
 from gearhbm.results.records import Branch
 
@@ -80,11 +81,13 @@ def compare_periodic_with_ni(model, branches, sweeps, harmonics, time_points, rm
 
 def run_subharmonics(model, directory: Path, *, harmonics: int, time_points: int, depth: int,
                      lo: float, hi: float, figure: str | None = "fig02_period2.png", dpi: int = 150,
-                     progress=None) -> tuple[dict, list[str]]:
-    """Compute, write and summarize the subharmonic branches of a finished single-case study."""
-    from gearhbm.plotting import figure_bytes, figure_subharmonic
+                     progress=None, sub: str = "results") -> tuple[dict, list[str], list]:
+    """Compute, write and summarize the subharmonic branches of a finished study (or case).
+
+    Returns the stage info, the files written (relative to `directory`) and the branches.
+    """
     directory = Path(directory)
-    res = directory / "results"
+    res = directory / sub
     t0 = time.perf_counter()
     p1 = Branch.load(res / "branch")
     sweeps = {d: read_csv(res / f"sweep_{d}.csv") for d in ("up", "down") if (res / f"sweep_{d}.csv").is_file()}
@@ -126,13 +129,13 @@ def run_subharmonics(model, directory: Path, *, harmonics: int, time_points: int
         "wall_time_branches_s": t_branches, "wall_time_ni_compare_s": time.perf_counter() - t1,
     }
     write_json(res / "period2_summary.json", summary)
-    outputs = list(OUTPUTS)
+    outputs = [f"{sub}/{Path(rel).name}" for rel in OUTPUTS]
     if figure:
         special = read_csv(res / "special_points.csv") if (res / "special_points.csv").is_file() else None
-        fig = figure_subharmonic(p1, branches, sweeps=list(sweeps.values()), xlim=(lo, hi), special=special,
+        fig = plotting.figure_subharmonic(p1, branches, sweeps=list(sweeps.values()), xlim=(lo, hi), special=special,
                                  ys=[f"p{i + 1}_rms" for i in range(model.n_mesh)])
-        atomic_write_bytes(directory / "figures" / figure, figure_bytes(fig, "png", dpi))
+        atomic_write_bytes(directory / "figures" / figure, plotting.figure_bytes(fig, "png", dpi))
         outputs.append(f"figures/{figure}")
     info = {"branches": len(branches), "period_multiples": sorted({b.period_multiple for b in branches}),
             "ni_points_matched": len(matched), "ni_max_rel_err_by_period": summary["ni_max_rel_err_by_period"]}
-    return info, outputs
+    return info, outputs, branches

@@ -1,0 +1,220 @@
+"""``manifest.json``: the one record of a study run, and the only code that writes it.
+
+The manifest says which versions ran, the hashes of the config, and per stage its status
+(a :class:`gearhbm.results.status.Status`), its config hash, wall time and the sha256 of each
+file it wrote. A rerun trusts a stage only when its hash matches and its files are unchanged.
+
+A manifest is input too (a downloaded study ships one), so nothing in it is trusted blindly:
+every path it names is resolved and must lie inside the study folder and be one its stage
+declares; any other path is ignored with a warning, never read and never deleted.
+"""
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import platform
+import subprocess
+import warnings
+from fnmatch import fnmatchcase
+from pathlib import Path, PurePosixPath
+
+import numpy as np
+
+from gearhbm.errors import GearHBMError
+from gearhbm.io import sha256_file, write_json
+from gearhbm.results.status import Status
+from gearhbm.version import __version__
+
+MANIFEST = "manifest.json"
+MANIFEST_VERSION = 1
+OK = (Status.COMPLETED, Status.SKIPPED)        # a stage whose files can be used
+
+
+class StudyError(GearHBMError, RuntimeError):
+    """A stage of a study failed (with ``on_failure="raise"``); ``manifest`` holds the record."""
+
+    def __init__(self, message: str, manifest: dict | None = None):
+        super().__init__(message)
+        self.manifest = manifest
+
+
+class UnsafePathWarning(UserWarning):
+    """A manifest names a path outside the study folder or not declared by its stage."""
+
+
+def now() -> str:
+    """UTC time stamp, to the second."""
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def _git(*args, cwd) -> str | None:
+    try:
+        out = subprocess.run(["git", *args], cwd=cwd, capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() if out.returncode == 0 else None
+
+
+def environment() -> dict:
+    """Versions and platform for the manifest (git commit of the gearhbm source tree if any)."""
+    import casadi
+    import matplotlib
+    src = Path(__file__).resolve().parent
+    commit = _git("rev-parse", "HEAD", cwd=src)
+    dirty = None
+    if commit is not None:
+        status = _git("status", "--porcelain", "--untracked-files=no", cwd=src)
+        dirty = bool(status) if status is not None else None
+    return {
+        "gearhbm": __version__,
+        "git_commit": commit,
+        "git_dirty": dirty,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "casadi": casadi.__version__,
+        "matplotlib": matplotlib.__version__,
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "cpu_count": os.cpu_count(),
+    }
+
+
+def read_manifest(directory: Path) -> dict:
+    """The stored manifest, or {} when there is none or it is unreadable (nothing is skipped)."""
+    p = Path(directory) / MANIFEST
+    if not p.is_file():
+        return {}
+    try:
+        m = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return m if isinstance(m, dict) else {}
+
+
+def stored_stages(manifest: dict) -> dict:
+    """The manifest's stage records that are well formed (a dict per stage name)."""
+    stages = manifest.get("stages")
+    if not isinstance(stages, dict):
+        return {}
+    return {k: v for k, v in stages.items() if isinstance(k, str) and isinstance(v, dict)}
+
+
+# --- paths named by a manifest ----------------------------------------------------------------------
+def inside(directory: Path, rel) -> Path | None:
+    """directory/rel resolved, or None when rel is not a relative path that stays inside."""
+    if not isinstance(rel, str) or not rel or "\\" in rel or "\x00" in rel:
+        return None
+    pure = PurePosixPath(rel)
+    if pure.is_absolute() or ".." in pure.parts:
+        return None
+    root = Path(directory).resolve()
+    p = (root / rel).resolve()
+    try:
+        p.relative_to(root)
+    except ValueError:          # e.g. through a symbolic link that points out of the folder
+        return None
+    return p
+
+
+def declared(rel: str, patterns) -> bool:
+    """rel matches one of the stage's declared output patterns (fnmatch; None: any path)."""
+    return patterns is None or any(fnmatchcase(rel, pat) for pat in patterns)
+
+
+def checked_outputs(directory: Path, entry: dict | None, patterns=None, stage: str = "") -> dict:
+    """The {path: sha256} of a stage record that are safe: inside the folder and declared."""
+    outputs = (entry or {}).get("outputs")
+    if not isinstance(outputs, dict):
+        return {}
+    good = {}
+    for rel, digest in outputs.items():
+        if inside(directory, rel) is None or not declared(rel, patterns) or not isinstance(digest, str):
+            warnings.warn(f"{MANIFEST}: stage {stage or '?'} names output {rel!r}, which is not a "
+                          "file this stage writes inside the study folder; ignored", UnsafePathWarning,
+                          stacklevel=2)
+            continue
+        good[rel] = digest
+    return good
+
+
+def is_fresh(directory: Path, entry: dict | None, config_hash: str, patterns=None, stage: str = "") -> bool:
+    """A stage is up to date when it finished with this hash and its declared files are unchanged.
+
+    A record with no files, or with a file it may not name, is never up to date.
+    """
+    if not entry or entry.get("status") not in OK or entry.get("config_hash") != config_hash:
+        return False
+    raw = entry.get("outputs")
+    outputs = checked_outputs(directory, entry, patterns, stage)
+    if not outputs or not isinstance(raw, dict) or len(outputs) != len(raw):
+        return False
+    for rel, digest in outputs.items():
+        p = inside(directory, rel)
+        if not p.is_file() or sha256_file(p) != digest:
+            return False
+    return True
+
+
+def retire(directory: Path, entry: dict | None, keep=(), patterns=None, stage: str = "") -> None:
+    """Delete files a stage wrote before that it does not write now (only if unchanged since).
+
+    Only paths inside the folder that the stage declares are considered; nothing else is touched.
+    """
+    for rel, digest in checked_outputs(directory, entry, patterns, stage).items():
+        if rel in keep:
+            continue
+        p = inside(directory, rel)
+        if p is not None and p.is_file() and sha256_file(p) == digest:
+            p.unlink()
+
+
+def digests(directory: Path, rels) -> dict:
+    """{path: sha256} of files a stage just wrote."""
+    return {rel: sha256_file(Path(directory) / rel) for rel in rels}
+
+
+def finished_inputs(stages: dict, names, suffixes) -> dict:
+    """Digests of the finished outputs of stages `names` ending in `suffixes` (what a stage reads).
+
+    A name ending in ``*`` stands for every stage with that prefix (``chunk:*``).
+    """
+    out = {}
+    for name in names:
+        matched = [k for k in stages if fnmatchcase(k, name)] if name.endswith("*") else [name]
+        for key in matched:
+            entry = stages.get(key) or {}
+            if entry.get("status") in OK:
+                out.update((rel, d) for rel, d in (entry.get("outputs") or {}).items()
+                           if isinstance(rel, str) and rel.endswith(tuple(suffixes)))
+    return out
+
+
+# --- the writer ----------------------------------------------------------------------------------------
+class ManifestWriter:
+    """Holds a run's manifest and rewrites ``manifest.json`` after every change of a stage.
+
+    ``data`` is the manifest without its ``stages`` and ``outputs``; ``order`` lists the stage
+    names in their declared order, so the combined ``outputs`` table comes out the same way on
+    every run.
+    """
+
+    def __init__(self, directory: Path, data: dict, stages: dict, order=()):
+        self.directory = Path(directory)
+        self.stages = stages
+        self.order = tuple(order)
+        self.data = {"manifest_version": MANIFEST_VERSION, **data, "stages": stages, "outputs": {}}
+
+    def save(self) -> None:
+        outputs = {}
+        names = [n for n in self.order if n in self.stages] + [n for n in self.stages if n not in self.order]
+        for name in names:
+            outputs.update((self.stages.get(name) or {}).get("outputs") or {})
+        self.data["outputs"] = outputs
+        write_json(self.directory / MANIFEST, self.data)
+
+    def finish(self, status, wall_time_s: float) -> dict:
+        self.data.update(status=str(status.value if isinstance(status, Status) else status),
+                         finished=now(), wall_time_s=round(wall_time_s, 3))
+        self.save()
+        return self.data

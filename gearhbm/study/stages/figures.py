@@ -1,0 +1,91 @@
+"""Stage ``figures``: draws what earlier stages stored (it reads files, it computes nothing).
+
+One declaration per study kind: a single study draws its branch and sweeps, a multi-case study
+one overlaid figure per kind and its maps, a bifurcation study Fig. 12.
+"""
+from __future__ import annotations
+
+from gearhbm import plotting
+from gearhbm.io import atomic_write_bytes, read_csv
+from gearhbm.study.bifurcation import draw_bifurcation_figure
+from gearhbm.study.cases import draw_case_figures, draw_maps, summary_rows
+from gearhbm.study.stages.base import FIGURES, RESULTS, Outcome, Stage, hash_of
+
+
+def enabled(cfg) -> bool:
+    return cfg.figures.enabled
+
+
+def single_hash(cfg, inputs) -> str:
+    c = cfg.continuation
+    return hash_of({"figures": cfg.figures.to_dict(), "parameter": c.parameter, "xlim": [c.start, c.stop],
+                    "rms_harmonics": cfg.hbm.rms_harmonics, "harmonics": cfg.hbm.harmonics,
+                    "inputs": dict(sorted(inputs.items()))}, sort_keys=True)
+
+
+def draw_single(ctx) -> Outcome:
+    cfg, directory, inputs = ctx.cfg, ctx.directory, ctx.inputs
+    f = cfg.figures
+    if not inputs:
+        return Outcome({"figures": 0, "message": "no finished results to plot"}, [])
+    branch = special = None
+    if f"{RESULTS}/branch.csv" in inputs:
+        branch = read_csv(directory / RESULTS / "branch.csv")
+        special = read_csv(directory / RESULTS / "special_points.csv")
+    sweeps = [(d, read_csv(directory / RESULTS / f"sweep_{d}.csv")) for d in ("up", "down")
+              if f"{RESULTS}/sweep_{d}.csv" in inputs]
+    c = cfg.continuation
+    xlim = (c.start, c.stop)
+    if c.parameter not in ("Lambda", "Omega") and branch is None:
+        xlim = None
+    figs = plotting.study_figures(f.kinds, branch=branch, special=special, sweeps=sweeps,
+                                  n_mesh=cfg.params().n_mesh,
+                                  parameter=c.parameter if branch is not None else "Lambda",
+                                  rms_harmonics=cfg.hbm.rms_harmonics, harmonics=cfg.hbm.harmonics,
+                                  xlim=xlim, title=cfg.study.name, max_markers=f.ni_markers or None)
+    outputs = []
+    for fid, fig in figs.items():
+        rel = f"{FIGURES}/{f.file_name(fid)}"
+        atomic_write_bytes(directory / rel, plotting.figure_bytes(fig, f.format, f.dpi))
+        outputs.append(rel)
+    return Outcome({"figures": len(outputs)}, outputs)
+
+
+def many_hash(cfg, inputs) -> str:
+    """Figures of a multi-case or bifurcation study: its sections and the digests it draws."""
+    return hash_of({"figures": cfg.figures.to_dict(), "inputs": dict(sorted(inputs.items())),
+                    "labels": [getattr(c, "label", "") for c in cfg.cases],
+                    "bifurcation": cfg.bifurcation.to_dict() if cfg.bifurcation else None,
+                    "maps": cfg.maps.to_dict() if cfg.maps else None,
+                    "continuation": cfg.continuation.to_dict()}, sort_keys=True)
+
+
+def draw_cases(ctx) -> Outcome:
+    cfg = ctx.cfg
+    outs = draw_case_figures(cfg, ctx.directory, ctx.stages) if cfg.figures.kinds else []
+    if cfg.maps is not None:
+        outs += draw_maps(cfg, ctx.directory, summary_rows(ctx))
+    return Outcome({"figures": len(outs)}, outs)
+
+
+def draw_bifurcation(ctx) -> Outcome:
+    outs = draw_bifurcation_figure(ctx.cfg, ctx.directory, overlay=f"{RESULTS}/overlay_branches.csv" in ctx.inputs)
+    return Outcome({"figures": len(outs)}, outs)
+
+
+def _figure_files(cfg) -> tuple:
+    return (f"{FIGURES}/*",)
+
+
+SINGLE = Stage(name="figures", kinds=("single",), draws=True, enabled=enabled,
+               sections=("figures", "continuation", "hbm"), after=("hbm", "ni_up", "ni_down"),
+               reads=(("hbm", "ni_up", "ni_down"), (".csv",)), config_hash=single_hash,
+               outputs=_figure_files, run=draw_single)
+CASES = Stage(name="figures", kinds=("cases",), draws=True, enabled=enabled,
+              sections=("figures", "maps", "continuation"), after=("case", "summary"),
+              reads=(("case:*",), (".csv",)), config_hash=many_hash, outputs=_figure_files, run=draw_cases)
+BIFURCATION = Stage(name="figures", kinds=("bifurcation",), draws=True, enabled=enabled,
+                    sections=("figures", "bifurcation", "continuation"), after=("merge", "overlay"),
+                    needs=("merge",), reads=(("merge", "overlay"), (".csv",)), config_hash=many_hash,
+                    outputs=_figure_files, run=draw_bifurcation)
+STAGES = (SINGLE, CASES, BIFURCATION)

@@ -1,0 +1,81 @@
+"""Stage ``hbm``: the harmonic-balance branch by continuation, with Floquet stability."""
+from __future__ import annotations
+
+import numpy as np
+
+from gearhbm.io import write_csv, write_rows_csv
+import gearhbm.numerics.continuation as continuation_module
+from gearhbm.numerics.hbm import HarmonicBalance
+from gearhbm.progress import Progress
+from gearhbm.results.status import Status
+from gearhbm.study.config import build_model
+from gearhbm.study.interrupts import guarded
+from gearhbm.study.stages.base import Outcome, Stage
+
+SECTIONS = ("model", "hbm", "continuation", "stability")
+FILES = ("branch.csv", "special_points.csv", "branch.npz", "branch.json")
+
+
+def harmonic_balance(cfg, model=None) -> HarmonicBalance:
+    """The HarmonicBalance the study's [hbm] section configures."""
+    h = cfg.hbm
+    return HarmonicBalance(model if model is not None else build_model(cfg), harmonics=h.harmonics,
+                           time_points=h.time_points, period_multiple=h.period_multiple, aft=h.aft)
+
+
+def continuation_kwargs(cfg) -> dict:
+    """The keyword arguments of gearhbm.continuation that [continuation] and [stability] give."""
+    c = cfg.continuation
+    kwargs = dict(parameter=c.parameter, start=c.start, stop=c.stop, options=c.make_options(),
+                  stability=cfg.stability.make_options())
+    if c.Lambda is not None:
+        kwargs["Lambda"] = c.Lambda
+    return kwargs
+
+
+def special_header(parameter: str, n_mesh: int) -> list[str]:
+    return ["kind", parameter] + [f"p{i + 1}_rms" for i in range(n_mesh)] + \
+        ["multiplier_re", "multiplier_im", "index", "located"]
+
+
+def run(ctx) -> Outcome:
+    cfg, sub = ctx.cfg, ctx.sub
+    c = cfg.continuation
+    hb = harmonic_balance(cfg)
+    bar = Progress("hbm", c.parameter, c.start, c.stop, enabled=None if ctx.progress else False)
+    status = Status.COMPLETED
+    try:
+        branch = continuation_module.continuation(hb, **continuation_kwargs(cfg), progress=guarded(bar.continuation_callback))
+    except continuation_module.ContinuationInterrupted as stop:
+        # Ctrl-C: keep the points computed so far (the stage is marked interrupted).
+        branch, status = stop.branch, Status.INTERRUPTED
+    finally:
+        bar.close()
+    res = ctx.directory / sub
+    branch.save(res / "branch")
+    write_csv(res / "branch.csv", branch.table(cfg.hbm.rms_harmonics))
+    rows = [sp.as_row(branch.parameter, branch.n_mesh) for sp in branch.special_points]
+    write_rows_csv(res / "special_points.csv", rows, header=special_header(branch.parameter, branch.n_mesh))
+    kinds: dict = {}
+    for sp in branch.special_points:
+        kinds[sp.kind] = kinds.get(sp.kind, 0) + 1
+    info = {"points": len(branch), "result_status": branch.status, "message": branch.message,
+            "special_points": kinds}
+    if branch.stable is not None and len(branch):
+        info["unstable_points"] = int(np.sum(np.asarray(branch.stable) == 0))
+    if branch.liouville_error is not None and len(branch):
+        info["max_liouville_error"] = float(np.nanmax(branch.liouville_error))
+    # A branch that ends early (step_too_small, max_steps, left_range) is a result of its config:
+    # a rerun gives the same, so the stage is complete; info says how the branch ended.
+    return Outcome(info, [f"{sub}/{f}" for f in FILES], status, branch)
+
+
+def wants_branch(cfg) -> bool:
+    """Every study has an HBM branch except a bifurcation diagram that starts at rest."""
+    return cfg.kind != "bifurcation" or cfg.bifurcation.start_from == "hbm_upper"
+
+
+STAGE = Stage(
+    name="hbm", kinds=("single", "bifurcation"), per_case=True, sections=SECTIONS,
+    config_hash=lambda cfg, inputs: cfg.section_hash(*SECTIONS),
+    outputs=lambda cfg: tuple(f"results/{f}" for f in FILES), run=run, enabled=wants_branch)

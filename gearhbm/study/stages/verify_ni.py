@@ -1,0 +1,37 @@
+"""Stage ``verify_ni``: HBM at a converged R against every period-1 NI point of the sweeps."""
+from __future__ import annotations
+
+import numpy as np
+
+from gearhbm.io import write_csv
+from gearhbm.numerics.verification import compare_with_ni, summarize
+from gearhbm.results.records import SweepResult
+from gearhbm.study.config import build_model
+from gearhbm.study.stages.base import Outcome, Stage, hash_of
+
+
+def run(ctx) -> Outcome:
+    cfg = ctx.cfg
+    model = build_model(cfg)
+    tables, info = [], {}
+    for rel in sorted(r for r in ctx.inputs if r.endswith(".npz")):
+        sw = SweepResult.load(ctx.directory / rel)
+        tab = compare_with_ni(model, sw, cfg.verification.harmonics, cfg.verification.time_points,
+                              cfg.stability.make_options(), cfg.hbm.rms_harmonics)
+        tables.append(tab)
+        info[sw.direction] = summarize(tab, model.n_mesh)
+    if not tables:
+        return Outcome({"message": "no finished NI sweep to verify against"}, [])
+    merged = {k: np.concatenate([t[k] for t in tables]) for k in tables[0]}
+    rel = f"{ctx.sub}/hbm_vs_ni.csv"
+    write_csv(ctx.directory / rel, merged)
+    return Outcome(info, [rel], value=merged)
+
+
+STAGE = Stage(
+    name="verify_ni", kinds=("single",), per_case=True, sections=("model", "verification"),
+    after=("ni_up", "ni_down"), reads=(("ni_up", "ni_down"), (".npz",)),
+    config_hash=lambda cfg, inputs: hash_of({"sections": cfg.section_hash("model", "verification"),
+                                             "inputs": dict(sorted(inputs.items()))}),
+    outputs=lambda cfg: ("results/hbm_vs_ni.csv",), run=run,
+    enabled=lambda cfg: cfg.verification is not None and cfg.ni is not None)
