@@ -125,7 +125,7 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
             "model": model_summary(cfg.params())}
     writer = ManifestWriter(directory, data, stages, order=[s.name for s in known])
     ctx = Context(cfg, directory, progress=progress, stages=stages,
-                  values=values if values is not None else {}, memo={"force": force})
+                  values=values if values is not None else {}, memo={"force": force, "collect": values is not None})
     t_run = time.perf_counter()
     failed: list = []
     own = executor is None and any(s.tasks is not None for s in stages_planned)
@@ -133,7 +133,7 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
     try:
         with INTERRUPTS:
             for stage in stages_planned:
-                if any(not _finished(stages, n) for n in stage.needs if _declared(n, stages_planned, known)):
+                if any(not _finished(stages, n) for n in stage.needs if _declared(n, known)):
                     log(f"{stage.name}: not run (needs {', '.join(stage.needs)} finished)", progress)
                     continue
                 if stage.tasks is not None:
@@ -160,7 +160,7 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
     return manifest
 
 
-def _declared(name: str, planned, known) -> bool:
+def _declared(name: str, known) -> bool:
     """A needed stage counts only when the study has it (a bifurcation from rest has no hbm)."""
     base = name.split(":")[0]
     return any(s.name == base for s in known)
@@ -197,6 +197,8 @@ def _run_stage(stage, ctx, old_stages, writer, force) -> list[str]:
                         "computed_wall_time_s": prev.get("computed_wall_time_s", prev.get("wall_time_s"))}
         log(f"{name}: up to date, skipped", progress)
         writer.save()
+        if ctx.memo.get("collect") and stage.load is not None:
+            ctx.values[name] = stage.load(directory)
         return []
     log(f"{name}: running", progress)
     entry = {"status": "running", "config_hash": h, "started": now(), "outputs": {}}

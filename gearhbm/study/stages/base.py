@@ -94,6 +94,7 @@ class Stage:
     per_case: bool = False                         # also runs inside every case of a multi-case study
     draws: bool = False                            # only draws (left out when figures are not wanted)
     on_task: Callable | None = None                # (Context, task stage or None) after each task
+    load: Callable | None = None                   # (directory) -> its stored result, when skipped
     describe: Callable = describe_info             # info -> one line for the CLI
 
     @property

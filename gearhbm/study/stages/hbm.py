@@ -7,6 +7,7 @@ from gearhbm.io import write_csv, write_rows_csv
 import gearhbm.numerics.continuation as continuation_module
 from gearhbm.numerics.hbm import HarmonicBalance
 from gearhbm.progress import Progress
+from gearhbm.results.records import Branch
 from gearhbm.results.status import Status
 from gearhbm.study.config import build_model
 from gearhbm.study.interrupts import guarded
@@ -78,4 +79,5 @@ def wants_branch(cfg) -> bool:
 STAGE = Stage(
     name="hbm", kinds=("single", "bifurcation"), per_case=True, sections=SECTIONS,
     config_hash=lambda cfg, inputs: cfg.section_hash(*SECTIONS),
-    outputs=lambda cfg: tuple(f"results/{f}" for f in FILES), run=run, enabled=wants_branch)
+    outputs=lambda cfg: tuple(f"results/{f}" for f in FILES), run=run, enabled=wants_branch,
+    load=lambda directory: Branch.load(directory / "results" / "branch"))

@@ -8,6 +8,7 @@ import numpy as np
 from gearhbm.io import sha256_text, write_csv
 from gearhbm.numerics import integrate
 from gearhbm.progress import Progress
+from gearhbm.results.records import SweepResult
 from gearhbm.results.status import Status
 from gearhbm.study.config import build_model
 from gearhbm.study.interrupts import guarded
@@ -54,7 +55,8 @@ def _stage(direction: str) -> Stage:
         after=("hbm",), config_hash=lambda cfg, inputs: ni_hash(cfg, direction),
         outputs=lambda cfg: tuple(f"results/sweep_{direction}.{e}" for e in ("csv", "npz", "json")),
         run=lambda ctx: run_sweep(ctx, direction),
-        enabled=lambda cfg: cfg.ni is not None and direction in cfg.ni.directions)
+        enabled=lambda cfg: cfg.ni is not None and direction in cfg.ni.directions,
+        load=lambda directory: SweepResult.load(directory / "results" / f"sweep_{direction}"))
 
 
 STAGES = (_stage("up"), _stage("down"))
