@@ -142,8 +142,9 @@ class Study:
         values: dict = {}
         manifest = {}
         for only in groups:
+            # Figures are drawn only where they are kept (or when they are what was asked for).
             manifest = run_study(folder, only=only, force=force, progress=progress, jobs=jobs,
-                                 on_failure=on_failure, figures=keep, values=values)
+                                 on_failure=on_failure, figures=keep or only == "figures", values=values)
         return StudyResults(values, manifest, folder if keep else None)
 
     def __repr__(self) -> str:

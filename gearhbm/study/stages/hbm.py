@@ -81,3 +81,4 @@ STAGE = Stage(
     config_hash=lambda cfg, inputs: cfg.section_hash(*SECTIONS),
     outputs=lambda cfg: tuple(f"results/{f}" for f in FILES), run=run, enabled=wants_branch,
     load=lambda directory: Branch.load(directory / "results" / "branch"))
+STAGES = (STAGE,)

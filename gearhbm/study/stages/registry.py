@@ -1,15 +1,51 @@
 """The registry: every stage of every study kind, in the order a run takes them.
 
-Adding a stage is one declaration in its own module of this package, listed here, plus its
-section of the study schema. ``gearhbm run --only`` takes its choices from :func:`only_choices`.
+Each module of this package declares its stages in a ``STAGES`` tuple; the registry collects
+them, so adding a stage is one module (plus its section of the study schema). The run order
+follows ``after`` (a stage comes after the stages it names, ties in the order found), and the
+stages that only draw come last. ``gearhbm run --only`` takes its choices from
+:func:`only_choices`.
 """
 from __future__ import annotations
 
-from gearhbm.errors import ConfigError
-from gearhbm.study.stages import bifurcation, cases, figures, hbm, ni, optimize, subharmonics, verify_ni
+import importlib
+import pkgutil
 
-REGISTRY = (hbm.STAGE, *ni.STAGES, verify_ni.STAGE, subharmonics.STAGE, *cases.STAGES,
-            *bifurcation.STAGES, *optimize.STAGES, *figures.STAGES)
+from gearhbm.errors import ConfigError
+from gearhbm.study import stages as package
+
+HELPERS = ("base", "percase", "registry")         # modules of the package that declare no stage
+
+
+def _collect() -> list:
+    found = []
+    for info in sorted(pkgutil.iter_modules(package.__path__), key=lambda m: m.name):
+        if info.name not in HELPERS:
+            found += list(importlib.import_module(f"{package.__name__}.{info.name}").STAGES)
+    return found
+
+
+def _ordered(found: list) -> tuple:
+    """Stages in run order: computing ones by `after`, then the ones that only draw."""
+    return tuple(_topological([s for s in found if not s.draws]) + _topological([s for s in found if s.draws]))
+
+
+def _topological(items: list) -> list:
+    """A stage after every stage of its kinds that it names in `after`; ties keep their order."""
+    out, pending = [], list(items)
+    while pending:
+        for s in pending:
+            waiting = {t.name for t in pending if t is not s and set(s.kinds) & set(t.kinds)}
+            if not set(s.after) & waiting:
+                out.append(s)
+                pending.remove(s)
+                break
+        else:
+            raise RuntimeError(f"stages with circular 'after': {[s.name for s in pending]}")
+    return out
+
+
+REGISTRY = _ordered(_collect())
 
 
 def stages_of(kind: str) -> list:

@@ -29,3 +29,4 @@ STAGE = Stage(
     config_hash=lambda cfg, inputs: hash_of({"sections": cfg.section_hash("model", "subharmonics"),
                                              "inputs": dict(sorted(inputs.items()))}),
     outputs=_outputs, run=run, enabled=lambda cfg: cfg.subharmonics is not None)
+STAGES = (STAGE,)

@@ -35,3 +35,4 @@ STAGE = Stage(
                                              "inputs": dict(sorted(inputs.items()))}),
     outputs=lambda cfg: ("results/hbm_vs_ni.csv",), run=run,
     enabled=lambda cfg: cfg.verification is not None and cfg.ni is not None)
+STAGES = (STAGE,)
