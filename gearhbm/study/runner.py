@@ -28,7 +28,7 @@ from gearhbm.study.optimization_schema import is_optimization_study
 from gearhbm.study.optimizer import load_optimization_config
 from gearhbm.study.stages.base import Context, describe_info
 from gearhbm.study.stages.optimize import legacy_stages
-from gearhbm.study.stages.registry import configured, plan, stages_of
+from gearhbm.study.stages.registry import REGISTRY, configured, plan, stages_of
 
 __all__ = ["run_study", "check_study", "load_config", "planned_stages", "stage_summary", "find_studies",
            "MANIFEST", "StudyError"]
@@ -116,10 +116,11 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
             owner = next((s for s in stages_of(cfg.kind) if s.owns(name)), None)
             retire(directory, entry, patterns=owner.outputs(cfg) if owner else (), stage=name)
     stages = {k: v for k, v in old_stages.items() if k in current}
+    command = {"only": only, "force": force}
+    if cfg.kind in ("cases", "bifurcation"):
+        command["jobs"] = jobs
     data = {"study": cfg.study.to_dict(), "status": "running", "started": now(), "finished": None,
-            "wall_time_s": None, "command": {"only": only, "force": force, **({"jobs": jobs} if cfg.kind in
-                                                                            ("cases", "bifurcation") else {})},
-            "environment": environment(),
+            "wall_time_s": None, "command": command, "environment": environment(),
             "config": {"study_toml_sha256": sha256_file(cfg.path), "normalized_sha256": cfg.config_hash(),
                        "normalized": cfg.to_dict()},
             "model": model_summary(cfg.params())}
@@ -260,6 +261,7 @@ def stage_summary(manifest: dict) -> list[str]:
         if not isinstance(e, dict):
             continue
         line = f"  {name:8s} {e.get('status', '?'):11s} {e.get('wall_time_s', 0.0) or 0.0:8.1f} s"
-        desc = e["error"] if e.get("error") else describe_info(e.get("info") or {})
+        describe = next((s.describe for s in REGISTRY if s.owns(name)), describe_info)
+        desc = e["error"] if e.get("error") else describe(e.get("info") or {})
         lines.append(line + ("  " + desc if desc else ""))
     return lines

@@ -4,10 +4,9 @@ The HBM start branch is the ``hbm`` stage (declared in stages/hbm.py for this ki
 """
 from __future__ import annotations
 
-from gearhbm.io import sha256_text
+from gearhbm.io import sha256_text, write_csv
 from gearhbm.study.bifurcation import MERGED, OVERLAY, chunk_grids, compute_chunk, overlay_branches, write_merged
 from gearhbm.study.executors import Task
-from gearhbm.io import write_csv
 from gearhbm.study.stages.base import Outcome, Stage, hash_of
 from gearhbm.study.stages.hbm import SECTIONS as HBM_SECTIONS
 
@@ -55,6 +54,6 @@ OVERLAY_STAGE = Stage(
     reads=(("hbm",), (".npz", ".json")), sections=("model", "stability", "bifurcation"),
     config_hash=lambda cfg, inputs: hash_of({"sections": cfg.section_hash("model", "stability", "bifurcation"),
                                              "inputs": dict(sorted(inputs.items()))}),
-    outputs=lambda cfg: (OVERLAY,), run=overlay,
+    outputs=lambda cfg: (OVERLAY,), run=overlay, describe=lambda info: f"{info.get('branches', 0)} HB branches",
     enabled=lambda cfg: _from_branch(cfg) and cfg.bifurcation.overlay_depth > 0)
 STAGES = (CHUNKS, MERGE, OVERLAY_STAGE)
