@@ -23,12 +23,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from gearhbm.study import cases
-
-from gearhbm.numerics import floquet
-
-from gearhbm.numerics import hbm
-from gearhbm.study.cases import SerialExecutor
+from gearhbm import caches
+from gearhbm.study.stages.cases import compute_case
+from gearhbm.study.executors import DaskExecutor, SerialExecutor
 from gearhbm.study.config import load_study
 from gearhbm.study.runner import run_study
 
@@ -75,11 +72,10 @@ def per_case(d: Path, reuse: bool) -> float:
     t = []
     for c in cfg.cases:
         if not reuse:
-            hbm.FUNCTION_CACHE.clear()
-            hbm.STEP_CACHE.clear()
-            floquet.clear_cache()
+            for name in ("hbm", "hbm_bordered_step", "floquet"):
+                caches.clear(name)
         t0 = time.perf_counter()
-        cases.compute_case(c.config.to_dict(), c.folder, c.name, c.label, c.config_hash())
+        compute_case(c.config.to_dict(), c.folder, c.name, c.label, c.config_hash())
         t.append(time.perf_counter() - t0)
     return sum(t) / len(t)
 
@@ -105,7 +101,7 @@ def main() -> None:
             d3 = study_dir(root, "dask", a.cases)
             with distributed.LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1",
                                           dashboard_address=None) as cl, distributed.Client(cl) as client:
-                t3 = timed_run(d3, executor=cases.DaskExecutor(client=client))
+                t3 = timed_run(d3, executor=DaskExecutor(client=client))
             same3 = (d1 / "results/summary.csv").read_bytes() == (d3 / "results/summary.csv").read_bytes()
             print(f"  Dask LocalCluster, 2 workers: {t3:7.1f} s  {n / t3:6.2f} cases/s  (summary identical: {same3})")
         reuse, fresh = per_case(d1, True), per_case(d1, False)
