@@ -34,9 +34,9 @@ root_doc = "index"
 myst_enable_extensions = ["dollarmath", "colon_fence"]
 myst_heading_anchors = 3         # docs/study_file.md links its sections by their #anchors
 
-autodoc_default_options = {"members": True, "undoc-members": False, "show-inheritance": False}
+autodoc_default_options = {"members": True}   # documented members only, no "Bases: object"
 autodoc_member_order = "bysource"
-autodoc_typehints = "description"
+autodoc_typehints = "signature"     # the types stay in the signature, not a second list
 autodoc_preserve_defaults = True  # print `Lambda=0.8`, not the evaluated default objects
 napoleon_google_docstring = False
 napoleon_numpy_docstring = True

@@ -1,7 +1,8 @@
 """Pages generated when the docs build, so they never go stale.
 
 - ``api/<module>.rst``: one page per public module of every subpackage (found by walking the
-  installed package; private modules, ``_name``, are left out), each an ``automodule``.
+  installed package; private modules, ``_name``, are left out), each an ``automodule`` of the
+  objects the module defines (re-exported names are documented where they are defined).
 - ``studies/<name>.md``: one page per committed study folder ``studies/*/`` with its README and
   its figures (copied next to the page), and ``studies/index.md`` listing them with the main
   figure of each.
@@ -19,7 +20,7 @@ from pathlib import Path
 # the subpackages of the API reference, in the order of the layers (bottom first)
 API_PACKAGES = ("gearhbm.model", "gearhbm.results", "gearhbm.numerics", "gearhbm.design",
                 "gearhbm.plotting", "gearhbm.study")
-BOTTOM_MODULES = ("gearhbm.errors", "gearhbm.fourier", "gearhbm.io", "gearhbm.validation",
+BOTTOM_MODULES = ("gearhbm", "gearhbm.errors", "gearhbm.fourier", "gearhbm.io", "gearhbm.validation",
                   "gearhbm.progress", "gearhbm.caches")
 # relative links in a study README to files the site does not carry become inline code
 LINK = re.compile(r"(?<!!)\[([^\]]+)\]\((?!https?:|#)([^)]+)\)")
@@ -55,7 +56,10 @@ def write_api_pages(docs: Path) -> None:
         for m in mods:
             index.append(f"   {m}")
             head = f"``{m}``"
-            _write_if_changed(out / f"{m}.rst", f"{head}\n{'=' * len(head)}\n\n.. automodule:: {m}\n")
+            # each object is documented once, where it is defined: a package's re-exports
+            # (its __all__) only point there, they are not documented again
+            _write_if_changed(out / f"{m}.rst",
+                              f"{head}\n{'=' * len(head)}\n\n.. automodule:: {m}\n   :ignore-module-all:\n")
         index.append("")
     _write_if_changed(out / "index.rst", "\n".join(index))
 

@@ -6,7 +6,8 @@ and indented formulas or TOML after a line ending in ``:``. Read as reStructured
 would be definition lists, substitutions, emphasis and block quotes. This hook, run on the raw
 docstring outside the numpy sections (``Parameters`` / ``----------`` ... which napoleon parses
 itself), joins hanging continuation lines to their line, turns an indented block after a line
-ending in ``:`` into a literal block, and escapes ``|``, unpaired ``*`` and a ``_`` that ends a word.
+ending in ``:`` into a literal block, and escapes ``|``, unpaired ``*`` and a ``_`` that ends a word. Docstrings of properties
+and attributes keep their text (napoleon would read their first line as 'type: text').
 """
 from __future__ import annotations
 
@@ -90,10 +91,24 @@ def rst_lines(lines: list[str]) -> list[str]:
     return out + [_escape(l) if l.strip() and not SECTION_RULE.match(l) else l for l in tail]
 
 
+# napoleon reads the first line of a property's or attribute's docstring as "type: text"; here
+# those docstrings are sentences ("The NI sweeps that ran, {'up': ...}"), so they keep their text
+ONE_LINE_KINDS = ("attribute", "data", "property")
+_before_napoleon: dict = {}
+
+
 def _process(app, what, name, obj, options, lines):
     lines[:] = rst_lines(list(lines))
+    if what in ONE_LINE_KINDS:
+        _before_napoleon[name] = list(lines)
+
+
+def _restore(app, what, name, obj, options, lines):
+    if what in ONE_LINE_KINDS and name in _before_napoleon:
+        lines[:] = _before_napoleon.pop(name)
 
 
 def setup(app):
     app.connect("autodoc-process-docstring", _process, priority=400)   # before napoleon (500)
+    app.connect("autodoc-process-docstring", _restore, priority=600)   # after it
     return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}
