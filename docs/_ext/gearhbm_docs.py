@@ -71,6 +71,15 @@ def _study_title(readme: str, name: str) -> str:
     return name
 
 
+def _main_figure(readme: str, figures: list[Path]) -> str:
+    # the first figure the README shows, else the rms figure (Figs. 2, 6-11), else the first
+    shown = re.findall(r"\]\(figures/([^)]+)\)", readme)
+    if shown:
+        return shown[0]
+    rms = [f.name for f in figures if "rms" in f.name]
+    return rms[0] if rms else figures[0].name
+
+
 def write_study_pages(docs: Path, root: Path) -> None:
     out = docs / "studies"
     if out.exists():
@@ -97,7 +106,7 @@ def write_study_pages(docs: Path, root: Path) -> None:
                   (folder / "study.toml").read_text(encoding="utf-8").rstrip(), "```", ""]
         (out / f"{name}.md").write_text("\n".join(parts), encoding="utf-8")
         title = _study_title(readme, name)
-        main = f"{name}/figures/{figures[0].name}" if figures else None
+        main = f"{name}/figures/{_main_figure(readme, figures)}" if figures else None
         rows.append((name, title, main))
     idx = ["# Gallery of the committed studies", "",
            "Every folder under `studies/` of the repository, with its README and figures as "
