@@ -91,7 +91,9 @@ def chunk_hashes(cfg) -> dict:
 def test_committed_study_hashes_are_unchanged(d):
     m = manifest(d)
     if is_optimization(d):
-        assert load_optimization(d).config_hash == m["config"]["config_hash"]
+        # The optimization runs as the runner's "optimize" stage (older manifests: a top-level hash).
+        recorded = (m["stages"].get("optimize") or {}).get("config_hash") or m["config"].get("config_hash")
+        assert load_optimization(d).config_hash == recorded
         return
     cfg = load_study(d)
     assert cfg.to_dict() == m["config"]["normalized"]
@@ -104,8 +106,12 @@ def test_committed_study_hashes_are_unchanged(d):
         expected = {c.stage: c.config_hash() for c in cfg.cases}
         expected["figures"] = multi_figures_hash(cfg, stages)
     else:
-        expected = {**chunk_hashes(cfg), "figures": multi_figures_hash(cfg, stages)}
+        # The computing stages (the start branch and the chunks); merge, overlay and figures are
+        # the runner's own bookkeeping of what those wrote.
+        expected = chunk_hashes(cfg)
+        assert set(expected) <= set(stages)
     checked = [n for n in expected if n in stages]
-    assert len(checked) >= len(stages) - 1          # all but the summary of a multi-case study
+    if cfg.kind != "bifurcation":
+        assert len(checked) >= len(stages) - 1      # all but the summary of a multi-case study
     for name in checked:
         assert stages[name]["config_hash"] == expected[name], name
