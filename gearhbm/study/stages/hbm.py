@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from gearhbm.errors import ArgumentError
 from gearhbm.io import write_csv, write_rows_csv
 import gearhbm.numerics.continuation as continuation_module
 from gearhbm.numerics.hbm import HarmonicBalance
@@ -11,6 +12,7 @@ from gearhbm.results.records import Branch
 from gearhbm.results.status import Status
 from gearhbm.study.config import build_model
 from gearhbm.study.interrupts import guarded
+from gearhbm.study.schema import in_section
 from gearhbm.study.stages.base import Outcome, Stage
 
 SECTIONS = ("model", "hbm", "continuation", "stability")
@@ -20,8 +22,12 @@ FILES = ("branch.csv", "special_points.csv", "branch.npz", "branch.json")
 def harmonic_balance(cfg, model=None) -> HarmonicBalance:
     """The HarmonicBalance the study's [hbm] section configures."""
     h = cfg.hbm
-    return HarmonicBalance(model if model is not None else build_model(cfg), harmonics=h.harmonics,
-                           time_points=h.time_points, period_multiple=h.period_multiple, aft=h.aft)
+    model = model if model is not None else build_model(cfg)
+    try:
+        return HarmonicBalance(model, harmonics=h.harmonics, time_points=h.time_points,
+                               period_multiple=h.period_multiple, aft=h.aft)
+    except ArgumentError as err:          # e.g. force harmonics that need a larger R: name the study key
+        raise in_section(err, "hbm", ("harmonics", "time_points", "period_multiple", "aft")) from None
 
 
 def continuation_kwargs(cfg) -> dict:
