@@ -9,6 +9,16 @@ backlash = [1.0]
 mesh1_stiffness = [[0.2, 0.0]]
 """
 
+# The paper's two-mesh train as the README's minimal explicit model (dimensionless Eq. 6).
+TWO_MESH_MODEL = """[model]
+stiffness = [[1.0, 0.3053], [0.6106, 3.4045]]
+damping   = [[0.0537, 0.0164], [0.0328, 0.1827]]
+force     = [0.0463, 0.1863]
+backlash  = [1.0, 1.0]
+mesh1_stiffness = [[0.3, 0.0]]
+mesh2_stiffness = [[0.3, 0.0]]
+"""
+
 
 def coarse_numerics(stop: float = 1.5) -> str:
     """[hbm], [continuation] (Lambda 0.5 to `stop`) and [stability] coarse enough for a test."""

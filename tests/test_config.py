@@ -11,7 +11,7 @@ import pytest
 from gearhbm.study.config import StudyConfig, build_model, load_study, loads_study
 from gearhbm.errors import ConfigError
 from gearhbm.model.parameter_sets import load_parameter_set
-from study_snippets import GEAR_PAIR_MODEL
+from study_snippets import GEAR_PAIR_MODEL, TWO_MESH_MODEL
 
 REPO = Path(__file__).resolve().parents[1]
 # Optimization studies ([design] section) are validated by gearhbm.optimize_cli (test_optimize.py).
@@ -31,15 +31,7 @@ start = 0.2
 stop = 2.6
 """
 
-EXPLICIT_2 = """
-[model]
-stiffness = [[1.0, 0.3053], [0.6106, 3.4045]]
-damping   = [[0.0537, 0.0164], [0.0328, 0.1827]]
-force     = [0.0463, 0.1863]
-backlash  = [1.0, 1.0]
-mesh1_stiffness = [[0.3, 0.0]]
-mesh2_stiffness = [[0.3, 0.0]]
-mesh_ratio = 1
+EXPLICIT_2 = "\n" + TWO_MESH_MODEL + """mesh_ratio = 1
 [hbm]
 harmonics = 3
 time_points = 256

@@ -8,15 +8,9 @@ import pytest
 
 from gearhbm.errors import ConfigError
 from gearhbm.study.config import load_study, loads_study
+from study_snippets import TWO_MESH_MODEL
 
-BASE = """[model]
-stiffness = [[1.0, 0.3053], [0.6106, 3.4045]]
-damping   = [[0.0537, 0.0164], [0.0328, 0.1827]]
-force     = [0.0463, 0.1863]
-backlash  = [1.0, 1.0]
-mesh1_stiffness = [[0.3, 0.0]]
-mesh2_stiffness = [[0.3, 0.0]]
-[hbm]
+BASE = TWO_MESH_MODEL + """[hbm]
 harmonics = 3
 time_points = 128
 aft = "resolved"
