@@ -88,10 +88,21 @@ def test_subharmonics_stage_on_the_parametric_resonance(tmp_path):
     # Stronger modulation, lighter damping: the first parametric resonance (Lambda near 2) opens.
     text = BASE.replace("mesh1_stiffness = [[0.2, 0.0]]", "mesh1_stiffness = [[0.3, 0.0]]")
     text = text.replace("damping = [[0.1]]", "damping = [[0.05]]")
+    text = text.replace("[figures]\nenabled = false", "[figures]\nkinds = []")     # only the period-2 figure
     (d / "study.toml").write_text(text + "\n[subharmonics]\nharmonics = 8\ntime_points = 256\nstart = 1.5\nstop = 2.6\n")
     m = run_study(d, progress=False)
     assert m["stages"]["subharmonics"]["status"] == "completed", m["stages"]["subharmonics"]
     assert m["stages"]["hbm"]["info"]["special_points"].get("period_doubling", 0) >= 1
     table = read_csv(d / "results" / "period2_branches.csv")
     assert len(table["branch"]) > 5
-    assert (d / "figures" / "fig02_period2.png").is_file()
+    # The subharmonics stage writes tables only; the figures stage draws the period-2 figure.
+    assert not [p for p in m["stages"]["subharmonics"]["outputs"] if p.startswith("figures/")]
+    assert "figures/fig02_period2.png" in m["stages"]["figures"]["outputs"]
+    png = d / "figures" / "fig02_period2.png"
+    drawn = png.read_bytes()
+    png.unlink()
+    computed = m["stages"]["subharmonics"]
+    m = run_study(d, only="figures", progress=False)     # drawn again from the stored tables alone
+    assert m["stages"]["figures"]["status"] == "completed"
+    assert m["stages"]["subharmonics"] == computed
+    assert png.read_bytes() == drawn

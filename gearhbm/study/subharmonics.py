@@ -8,7 +8,8 @@ every NI point of period m >= 2 with the period-m HB solution at the same Lambda
     results/period2_special_points.csv  the special points of those branches (their own doublings)
     results/period2_vs_ni.csv           NI period-m points against HB (rms over the orders of Lambda/m)
     results/period2_summary.json        switch points, Floquet cross-checks, R, Q, wall times
-    figures/fig02_period2.png           the overlay (figure name from [subharmonics] figure)
+
+It draws nothing: the figures stage draws the overlay ([subharmonics] figure) from these files.
 """
 from __future__ import annotations
 
@@ -21,8 +22,7 @@ from gearhbm.numerics import branch_switching as bs
 from gearhbm.numerics import subharmonic as sh
 from gearhbm.numerics.floquet import Floquet, FloquetOptions
 from gearhbm.numerics.hbm import HarmonicBalance
-from gearhbm import plotting
-from gearhbm.io import atomic_write_bytes, read_csv, write_csv, write_json, write_rows_csv
+from gearhbm.io import read_csv, write_csv, write_json, write_rows_csv
 from gearhbm.results.records import Branch
 
 OUTPUTS = ("results/period2_branches.csv", "results/period2_special_points.csv",
@@ -80,8 +80,7 @@ def compare_periodic_with_ni(model, branches, sweeps, harmonics, time_points, rm
 
 
 def run_subharmonics(model, directory: Path, *, harmonics: int, time_points: int, depth: int,
-                     lo: float, hi: float, figure: str | None = "fig02_period2.png", dpi: int = 150,
-                     progress=None, sub: str = "results") -> tuple[dict, list[str], list]:
+                     lo: float, hi: float, progress=None, sub: str = "results") -> tuple[dict, list[str], list]:
     """Compute, write and summarize the subharmonic branches of a finished study (or case).
 
     Returns the stage info, the files written (relative to `directory`) and the branches.
@@ -130,12 +129,6 @@ def run_subharmonics(model, directory: Path, *, harmonics: int, time_points: int
     }
     write_json(res / "period2_summary.json", summary)
     outputs = [f"{sub}/{Path(rel).name}" for rel in OUTPUTS]
-    if figure:
-        special = read_csv(res / "special_points.csv") if (res / "special_points.csv").is_file() else None
-        fig = plotting.figure_subharmonic(p1, branches, sweeps=list(sweeps.values()), xlim=(lo, hi), special=special,
-                                 ys=[f"p{i + 1}_rms" for i in range(model.n_mesh)])
-        atomic_write_bytes(directory / "figures" / figure, plotting.figure_bytes(fig, "png", dpi))
-        outputs.append(f"figures/{figure}")
     info = {"branches": len(branches), "period_multiples": sorted({b.period_multiple for b in branches}),
             "ni_points_matched": len(matched), "ni_max_rel_err_by_period": summary["ni_max_rel_err_by_period"]}
     return info, outputs, branches

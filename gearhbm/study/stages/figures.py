@@ -1,9 +1,12 @@
 """Stage ``figures``: draws what earlier stages stored (it reads files, it computes nothing).
 
-One declaration per study kind: a single study draws its branch and sweeps, a multi-case study
+One declaration per study kind: a single study draws its branch and sweeps (and, with
+[subharmonics], the period-2, 4, ... overlay from the tables that stage stored), a multi-case study
 one overlaid figure per kind and its maps, a bifurcation study Fig. 12.
 """
 from __future__ import annotations
+
+import json
 
 from gearhbm import plotting
 from gearhbm.io import atomic_write_bytes, read_csv
@@ -16,11 +19,21 @@ def enabled(cfg) -> bool:
     return cfg.figures.enabled
 
 
+# What the period-2 figure reads of the subharmonics stage: its tables, and the branch statuses
+# of its summary (a branch that ended early gets a cross).
+PERIOD2_TABLES = ("period2_branches.csv", "period2_special_points.csv")
+PERIOD2_SUMMARY = "period2_summary.json"
+
+
 def single_hash(cfg, inputs) -> str:
     c = cfg.continuation
-    return hash_of({"figures": cfg.figures.to_dict(), "parameter": c.parameter, "xlim": [c.start, c.stop],
-                    "rms_harmonics": cfg.hbm.rms_harmonics, "harmonics": cfg.hbm.harmonics,
-                    "inputs": dict(sorted(inputs.items()))}, sort_keys=True)
+    payload = {"figures": cfg.figures.to_dict(), "parameter": c.parameter, "xlim": [c.start, c.stop],
+               "rms_harmonics": cfg.hbm.rms_harmonics, "harmonics": cfg.hbm.harmonics,
+               "inputs": dict(sorted(inputs.items()))}
+    s = cfg.subharmonics
+    if s is not None:                  # only then: the hash of a study without it stays as it was
+        payload["subharmonics"] = {"figure": s.figure, "xlim": [s.start, s.stop]}
+    return hash_of(payload, sort_keys=True)
 
 
 def draw_single(ctx) -> Outcome:
@@ -48,7 +61,30 @@ def draw_single(ctx) -> Outcome:
         rel = f"{FIGURES}/{f.file_name(fid)}"
         atomic_write_bytes(directory / rel, plotting.figure_bytes(fig, f.format, f.dpi))
         outputs.append(rel)
+    if cfg.subharmonics is not None and branch is not None:
+        outputs += draw_period2(cfg, directory, inputs, branch, special, [sw for _, sw in sweeps])
     return Outcome({"figures": len(outputs)}, outputs)
+
+
+def draw_period2(cfg, directory, inputs: dict, branch: dict, special: dict, sweeps: list) -> list:
+    """[subharmonics] figure: the stored period-m branches over the period-1 branch and NI.
+
+    Drawn only when the subharmonics stage finished (its tables are among the inputs).
+    """
+    if not all(f"{RESULTS}/{name}" in inputs for name in PERIOD2_TABLES):
+        return []
+    s, res = cfg.subharmonics, directory / RESULTS
+    statuses = {}
+    if f"{RESULTS}/{PERIOD2_SUMMARY}" in inputs:
+        stored = json.loads((res / PERIOD2_SUMMARY).read_text(encoding="utf-8"))
+        statuses = {b["branch"]: b["status"] for b in stored.get("branches", [])}
+    fig = plotting.figure_subharmonic(branch, read_csv(res / PERIOD2_TABLES[0]), sweeps=sweeps,
+                                      xlim=(s.start, s.stop), special=special,
+                                      period_special=read_csv(res / PERIOD2_TABLES[1]), statuses=statuses,
+                                      ys=[f"p{i + 1}_rms" for i in range(cfg.params().n_mesh)])
+    rel = f"{FIGURES}/{s.figure}"
+    atomic_write_bytes(directory / rel, plotting.figure_bytes(fig, "png", cfg.figures.dpi))
+    return [rel]
 
 
 def many_hash(cfg, inputs) -> str:
@@ -78,9 +114,10 @@ def _figure_files(cfg) -> tuple:
 
 
 SINGLE = Stage(name="figures", kinds=("single",), draws=True, enabled=enabled,
-               sections=("figures", "continuation", "hbm"), after=("hbm", "ni_up", "ni_down"),
-               reads=(("hbm", "ni_up", "ni_down"), (".csv",)), config_hash=single_hash,
-               outputs=_figure_files, run=draw_single)
+               sections=("figures", "continuation", "hbm", "subharmonics"),
+               after=("hbm", "ni_up", "ni_down", "subharmonics"),
+               reads=(("hbm", "ni_up", "ni_down", "subharmonics"), (".csv", PERIOD2_SUMMARY)),
+               config_hash=single_hash, outputs=_figure_files, run=draw_single)
 CASES = Stage(name="figures", kinds=("cases",), draws=True, enabled=enabled,
               sections=("figures", "maps", "continuation"), after=("case", "summary"),
               reads=(("case:*",), (".csv",)), config_hash=many_hash, outputs=_figure_files, run=draw_cases)

@@ -1,4 +1,7 @@
-"""Stage ``subharmonics``: period-2, 4, ... branches switched from the period-1 branch."""
+"""Stage ``subharmonics``: period-2, 4, ... branches switched from the period-1 branch.
+
+It writes tables only (results/period2_*); the figures stage draws them.
+"""
 from __future__ import annotations
 
 from gearhbm.progress import log
@@ -12,14 +15,8 @@ def run(ctx) -> Outcome:
     s = cfg.subharmonics
     info, outs, branches = run_subharmonics(
         build_model(cfg), ctx.directory, sub=ctx.sub, harmonics=s.harmonics, time_points=s.time_points,
-        depth=s.depth, lo=s.start, hi=s.stop, figure=s.figure if ctx.sub == "results" else None,
-        dpi=cfg.figures.dpi, progress=(lambda msg: log(f"subharmonics: {msg}", ctx.progress)))
+        depth=s.depth, lo=s.start, hi=s.stop, progress=(lambda msg: log(f"subharmonics: {msg}", ctx.progress)))
     return Outcome(info, outs, value=branches)
-
-
-def _outputs(cfg) -> tuple:
-    figure = cfg.subharmonics.figure if cfg.subharmonics is not None else None
-    return OUTPUTS + ((f"figures/{figure}",) if figure else ())
 
 
 STAGE = Stage(
@@ -28,5 +25,5 @@ STAGE = Stage(
     reads=(("hbm", "ni_up", "ni_down"), (".csv", ".npz", ".json")),
     config_hash=lambda cfg, inputs: hash_of({"sections": cfg.section_hash("model", "subharmonics"),
                                              "inputs": dict(sorted(inputs.items()))}),
-    outputs=_outputs, run=run, enabled=lambda cfg: cfg.subharmonics is not None)
+    outputs=lambda cfg: OUTPUTS, run=run, enabled=lambda cfg: cfg.subharmonics is not None)
 STAGES = (STAGE,)
