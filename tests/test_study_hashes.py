@@ -53,11 +53,16 @@ def single_stage_hash(cfg, stage: str, stages: dict) -> str:
         return sha256_text(json.dumps({"sections": cfg.section_hash("model", "subharmonics"),
                                        "inputs": dict(sorted(inputs.items()))}))
     assert stage == "figures"
-    inputs = stage_inputs(stages, ("hbm", "ni_up", "ni_down"), (".csv",))
+    # The figures stage also draws the period-2 figure from the subharmonics tables (and reads
+    # the branch statuses of its summary); a study without [subharmonics] hashes as before.
+    inputs = stage_inputs(stages, ("hbm", "ni_up", "ni_down", "subharmonics"), (".csv", "period2_summary.json"))
     payload = {"figures": cfg.figures.to_dict(), "parameter": cfg.continuation.parameter,
                "xlim": [cfg.continuation.start, cfg.continuation.stop],
                "rms_harmonics": cfg.hbm.rms_harmonics, "harmonics": cfg.hbm.harmonics,
                "inputs": dict(sorted(inputs.items()))}
+    if cfg.subharmonics is not None:
+        payload["subharmonics"] = {"figure": cfg.subharmonics.figure,
+                                   "xlim": [cfg.subharmonics.start, cfg.subharmonics.stop]}
     return sha256_text(json.dumps(payload, sort_keys=True))
 
 
