@@ -16,7 +16,7 @@ import numpy as np
 
 from gearhbm import plotting
 from gearhbm.io import read_csv, write_csv, write_rows_csv
-from gearhbm.plotting.subharmonic import split_branches
+from gearhbm.plotting import split_branches
 from gearhbm.results import period_m
 from gearhbm.results.records import Branch, SpecialPoint
 from gearhbm.study.config import load_study
