@@ -65,3 +65,23 @@ def test_sweep_repr():
                      mean=np.zeros((6, 2)), period=np.array([1, 1, 2, 2, 1, 0]),
                      amplitudes=np.zeros((6, 2, 3)))
     assert repr(sw) == "SweepResult(up, 6 points, Lambda 0.5..1, n_mesh=2, periods [0, 1, 2])"
+
+
+def test_to_pandas_gives_the_table_or_says_what_is_missing(hb):
+    """to_pandas() holds exactly table()'s columns; without pandas it names the package to install."""
+    br = continuation(hb, "Lambda", 0.3, 0.6)
+    sw = SweepResult(direction="up", Lambda=np.linspace(0.5, 1.0, 6), rms=np.zeros((6, 2)),
+                     mean=np.zeros((6, 2)), period=np.array([1, 1, 2, 2, 1, 0]),
+                     amplitudes=np.zeros((6, 2, 3)))
+    try:
+        import pandas  # noqa: F401
+    except ImportError:
+        for obj in (br, sw):
+            with pytest.raises(ImportError, match="pip install pandas"):
+                obj.to_pandas()
+        return
+    for obj in (br, sw):
+        df, cols = obj.to_pandas(), obj.table()
+        assert list(df.columns) == list(cols)
+        for k, v in cols.items():
+            assert np.array_equal(df[k].to_numpy(), v, equal_nan=v.dtype.kind == "f")

@@ -170,6 +170,10 @@ class Branch:
             cols["liouville_error"] = np.asarray(self.liouville_error)
         return cols
 
+    def to_pandas(self, rms_harmonics: int = 3):
+        """The columns of :meth:`table` as a pandas DataFrame (needs pandas)."""
+        return _data_frame(self.table(rms_harmonics), "Branch")
+
     # --- persistence ---------------------------------------------------------------------------
     def save(self, path) -> None:
         arrays = {"param": self.param, "x": self.x, "stable": self.stable, "multipliers": self.multipliers,
@@ -271,3 +275,17 @@ class SweepResult:
             for r in range(self.amplitudes.shape[2]):
                 cols[f"p{i + 1}_A{r + 1}"] = self.amplitudes[:, i, r]
         return cols
+
+    def to_pandas(self):
+        """The columns of :meth:`table` as a pandas DataFrame (needs pandas)."""
+        return _data_frame(self.table(), "SweepResult")
+
+
+def _data_frame(cols: dict, owner: str):
+    """A pandas DataFrame of a result's table; pandas is optional, so it is imported only here."""
+    try:
+        import pandas as pd
+    except ImportError:
+        raise ImportError(f"{owner}.to_pandas() needs pandas (pip install pandas); "
+                          f"{owner}.table() gives the same columns as NumPy arrays") from None
+    return pd.DataFrame(cols)
