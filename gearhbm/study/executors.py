@@ -15,8 +15,11 @@ import hashlib
 import multiprocessing
 import os
 import re
+import signal
+import threading
 import time
 import traceback
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -43,6 +46,13 @@ class Executor:
 
     def shutdown(self, cancel: bool = False) -> None:
         pass
+
+    def casualties(self, futures) -> set:
+        """Of futures failed by a dead worker, those whose own worker died (here: all of them)."""
+        return set(futures)
+
+    def restart(self) -> None:
+        """Make the engine usable again after a worker died."""
 
 
 class LazyFuture(cf.Future):
@@ -83,34 +93,110 @@ class LocalExecutor(Executor):
 
     Spawned (no CasADi state inherited by fork) and never recycled (``max_tasks_per_child=None``),
     so each worker builds the compiled CasADi functions once and reuses them for all its cases.
+
+    A worker that dies (SIGKILL by the out-of-memory killer, a segfault) breaks the pool: every
+    pending future fails with BrokenProcessPool. :meth:`casualties` then tells which of them ran in
+    the worker that died (each task reports its worker's pid when it starts), and :meth:`restart`
+    makes a new pool for the others. Workers ignore SIGINT (the main process stops them: no solver
+    error text from a Ctrl-C inside CVODES) and exit by themselves when the main process dies.
     """
 
     def __init__(self, jobs: int):
         self.jobs = jobs
         # The cores are shared out among the workers: a worker's batched Floquet calls get
         # cores / jobs threads (oversubscribed threads measured 6 % slower on a 400-case grid).
-        threads = max(1, (os.cpu_count() or 1) // jobs)
-        self._pool = cf.ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
-                                            max_tasks_per_child=None, initializer=_init_worker,
-                                            initargs=(threads,))
+        self._threads = max(1, (os.cpu_count() or 1) // jobs)
+        self._context = multiprocessing.get_context("spawn")
+        self._started = self._context.SimpleQueue()     # (task id, worker pid) when a task starts
+        self._ids: dict = {}                            # future -> task id
+        self._next = 0
+        self._workers: dict = {}                        # pid -> Process, every worker of this pool
+        self._pool = self._new_pool()
+
+    def _new_pool(self):
+        return cf.ProcessPoolExecutor(max_workers=self.jobs, mp_context=self._context, max_tasks_per_child=None,
+                                      initializer=_init_worker, initargs=(self._threads, os.getpid(), self._started))
+
+    def _remember_workers(self) -> None:
+        # The pool's own table of its processes (a stdlib detail): their exit codes tell a worker
+        # that died from one the pool terminated after the break. Missing, nothing is attributed.
+        self._workers.update(getattr(self._pool, "_processes", None) or {})
 
     def submit(self, fn, *args):
-        return self._pool.submit(fn, *args)
+        self._next += 1
+        fut = self._pool.submit(_tracked, self._next, fn, *args)
+        self._ids[fut] = self._next
+        self._remember_workers()
+        return fut
 
     def as_completed(self, futures):
         return cf.as_completed(list(futures))
 
+    def casualties(self, futures) -> set:
+        """Of the futures failed by a broken pool, those whose own worker died (not terminated after).
+
+        When no worker can be named, every future that had started counts (a task that kills its
+        worker each time must not be retried forever).
+        """
+        self._pool.shutdown(wait=True)                  # the broken pool joins its workers first
+        where = {}
+        while not self._started.empty():
+            task, pid = self._started.get()
+            where[task] = pid
+        started = {f: where[self._ids[f]] for f in futures if self._ids.get(f) in where}
+        died = {f for f, pid in started.items() if pid in self._workers
+                and self._workers[pid].exitcode not in (None, -signal.SIGTERM)}
+        return died or set(started) or set(futures)
+
+    def restart(self) -> None:
+        """A new pool after a worker died (the old one is unusable)."""
+        self._pool.shutdown(wait=True)
+        self._workers, self._ids = {}, {}
+        self._pool = self._new_pool()
+
     def shutdown(self, cancel: bool = False) -> None:
+        if cancel:
+            # Interrupted: stop the running cases now instead of waiting for them to finish.
+            self._remember_workers()
+            for proc in list(self._workers.values()):
+                if proc.is_alive():
+                    proc.terminate()
         self._pool.shutdown(wait=True, cancel_futures=cancel)
 
 
-def _init_worker(threads: int) -> None:
+def is_broken_pool(err: BaseException | None) -> bool:
+    """The error a future gets when a worker of its local pool died."""
+    return isinstance(err, BrokenProcessPool)
+
+
+_STARTED: list = []         # in a worker: the queue its tasks report their start to
+
+
+def _tracked(task: int, fn, *args):
+    if _STARTED:
+        _STARTED[0].put((task, os.getpid()))
+    return fn(*args)
+
+
+def _init_worker(threads: int, parent: int | None = None, started=None) -> None:
     os.environ[THREADS_ENV] = str(threads)
+    if started is not None:
+        _STARTED.append(started)
+    if parent is not None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True, name="gearhbm-parent-watch").start()
+
+
+def _exit_with_parent(parent: int, every: float = 1.0) -> None:
+    """A worker's watchdog: exit when the main process is gone (killed, so it could not stop us)."""
+    while os.getppid() == parent:
+        time.sleep(every)
+    os._exit(1)
 
 
 def _run_single_threaded(fn, *args):
     """Run a task with one thread for its batched CasADi calls (a Dask worker per core)."""
-    _init_worker(1)
+    os.environ[THREADS_ENV] = "1"
     return fn(*args)
 
 
@@ -221,22 +307,63 @@ def run_tasks(tasks, directory: Path, stages: dict, old: dict, save, executor: E
     futures, failed, seen = {}, [], set()
     counter = _Counter(len(todo))
     try:
-        for t in todo:
-            futures[executor.submit(t.fn, *t.args)] = t
-        _mark_running(todo, stages)
-        save()
-        for fut in executor.as_completed(futures):
-            _record(fut, futures[fut], directory, stages, failed, counter, progress)
-            seen.add(fut)
-            if on_record is not None:
-                on_record(futures[fut].stage)
-            save()                  # one manifest write per case: it is large for big grids
+        while todo:
+            broken = _run_round(todo, futures, seen, directory, stages, failed, counter, progress, save, executor,
+                                on_record)
+            if not broken:
+                break
+            # A worker died (killed, out of memory, crashed): its own case fails, the others rerun.
+            dead = executor.casualties(broken)
+            for fut in dead:
+                t = futures[fut]
+                stages[t.stage].update(status="failed", error="worker died (the process running this task "
+                                       "was killed or crashed)")
+                failed.append(t.stage)
+                seen.add(fut)
+                log(f"{t.stage}: FAILED: worker died {counter.tick()}", progress)
+                if on_record is not None:
+                    on_record(t.stage)
+            save()
+            todo = [futures[f] for f in broken if f not in dead]
+            if todo:
+                log(f"a worker died: restarting the workers for {len(todo)} task(s)", progress)
+                executor.restart()
     except KeyboardInterrupt:
         _harvest(futures, seen, directory, stages, failed, counter, progress)
         executor.shutdown(cancel=True)
         save()
         raise
     return failed
+
+
+def _run_round(todo, futures, seen, directory, stages, failed, counter, progress, save, executor, on_record):
+    """Submit `todo` and record each as it finishes; returns the futures a dead worker took down."""
+    current = {}
+    for t in todo:
+        fut = executor.submit(t.fn, *t.args)
+        futures[fut] = current[fut] = t
+    _mark_running(todo, stages)
+    save()
+    broken = []
+    for fut in executor.as_completed(current):
+        if _died_with_worker(fut):
+            broken.append(fut)
+            continue
+        _record(fut, futures[fut], directory, stages, failed, counter, progress)
+        seen.add(fut)
+        if on_record is not None:
+            on_record(futures[fut].stage)
+        save()                  # one manifest write per case: it is large for big grids
+    return broken
+
+
+def _died_with_worker(fut) -> bool:
+    if isinstance(fut, LazyFuture) and fut.pending:
+        return False
+    try:
+        return is_broken_pool(fut.exception(timeout=0))
+    except Exception:           # cancelled, or an engine whose futures say nothing of this
+        return False
 
 
 class _Counter:
