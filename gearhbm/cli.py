@@ -10,12 +10,15 @@
     gearhbm schema > study.schema.json
 
 Exit codes: 0 success, 1 a stage failed or verification found differences, 2 invalid input
-(a bad study file: one line on stderr naming the field, nothing written), 130 interrupted.
+(a bad study file: one line on stderr naming the field, nothing written), 130 interrupted by
+Ctrl-C (SIGINT), 143 stopped by SIGTERM (the same clean stop: finished work kept, the manifest
+says "interrupted", workers stopped).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from pathlib import Path
 
@@ -23,7 +26,7 @@ from gearhbm.errors import ConfigError, GearHBMError
 from gearhbm.study.stages.registry import only_choices
 from gearhbm.version import __version__
 
-EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
 
 
 def _err(msg: str) -> None:
@@ -283,15 +286,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Entry point of the ``gearhbm`` console script; returns the exit code."""
+    from gearhbm.study.interrupts import INTERRUPTS
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        with INTERRUPTS:            # SIGTERM too becomes a KeyboardInterrupt, from the start
+            return args.func(args)
     except ConfigError as err:
         _err(str(err).replace("\n", " "))
         return EXIT_CONFIG
     except KeyboardInterrupt:
-        _err("interrupted (finished stages are kept; the manifest records the interrupted one)")
-        return EXIT_INTERRUPTED
+        terminated, INTERRUPTS.signum = INTERRUPTS.signum == signal.SIGTERM, None
+        _err(f"{'terminated (SIGTERM)' if terminated else 'interrupted'} (finished stages are kept; "
+             "the manifest records the interrupted one)")
+        return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
     except GearHBMError as err:
         _err(str(err).replace("\n", " "))
         return EXIT_FAILED

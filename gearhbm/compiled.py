@@ -32,6 +32,7 @@ import logging
 import os
 import platform
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -161,6 +162,10 @@ def _compile(function: ca.Function, folder: Path) -> Path:
     if not path:
         raise CompileError(f"no C compiler '{COMPILER}' on PATH")
     run = subprocess.run([path, *FLAGS, str(src), "-o", str(lib)], capture_output=True, text=True)
+    if run.returncode in (-signal.SIGINT, -signal.SIGTERM):
+        # The compiler was stopped by a Ctrl-C (or SIGTERM) meant for us: an interrupt, not a
+        # compile failure to fall back from.
+        raise KeyboardInterrupt
     if run.returncode != 0 or not lib.exists():
         raise CompileError(f"{COMPILER} failed: {(run.stderr or run.stdout).strip()[:300]}")
     return lib

@@ -6,9 +6,13 @@ import json
 import multiprocessing
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
+
+import pytest
 
 from gearhbm.study.config import loads_study
 from gearhbm.study.runner import run_study
@@ -95,3 +99,118 @@ def test_a_killed_worker_costs_only_its_own_case(tmp_path):
     assert m["status"] == "completed"
     assert [v["status"] for k, v in m["stages"].items() if k.startswith("case:")].count("completed") == 1
     assert result_files(d) == result_files(ref)
+
+
+# --- signals -----------------------------------------------------------------------------------------
+# One case, slow enough (a few seconds) to be stopped in the middle of its continuation.
+SLOW = """
+[study]
+name = "slow single case"
+
+""" + GEAR_PAIR_MODEL + """
+[hbm]
+harmonics = 3
+time_points = 128
+
+[continuation]
+start = 0.5
+stop = 4.0
+ds = 0.0004
+ds_max = 0.0004
+
+[stability]
+steps = 64
+jit = false
+
+[figures]
+enabled = false
+"""
+
+
+def start_run(d: Path, *extra):
+    cmd = [sys.executable, "-c", "import sys; from gearhbm.cli import main; sys.exit(main())", "run", str(d), *extra]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "MPLBACKEND": "Agg"})
+
+
+def wait_for(d: Path, test, timeout: float = 60.0) -> None:
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        try:
+            if test(stages(d)):
+                return
+        except (OSError, ValueError, KeyError):
+            pass
+        time.sleep(0.05)
+    raise AssertionError("the run never got there")
+
+
+def workers_of(pid: int) -> list[int]:
+    """The pids of the spawned worker processes of `pid` (not its resource tracker)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and b"spawn_main" in (stat.parent / "cmdline").read_bytes():
+            out.append(int(stat.parent.name))
+    return out
+
+
+def none_alive(pids, within: float = 10.0) -> bool:
+    deadline = time.time() + within
+    while time.time() < deadline and any(alive(p) for p in pids):
+        time.sleep(0.1)
+    return not any(alive(p) for p in pids)
+
+
+def alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_sigterm_and_sigint_stop_a_single_case_cleanly(tmp_path, signum, code):
+    d = write(tmp_path / "s", SLOW)
+    proc = start_run(d)
+    wait_for(d, lambda st: (st.get("hbm") or {}).get("status") == "running")
+    time.sleep(0.5)
+    proc.send_signal(signum)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == code, err
+    m = json.loads((d / "manifest.json").read_text())
+    assert m["status"] == "interrupted" and m["stages"]["hbm"]["status"] == "interrupted"
+    assert "Traceback" not in err and "cvodes" not in err.lower()
+    assert err.strip().splitlines()[-1].startswith("gearhbm: ")
+
+
+def test_sigterm_stops_a_grid_and_its_workers_and_keeps_finished_cases(tmp_path):
+    d = write(tmp_path / "s", GRID)
+    proc = start_run(d, "--jobs", "2", "--quiet")
+    wait_for(d, lambda st: any(v.get("status") == "completed" for k, v in st.items() if k.startswith("case:")))
+    workers = workers_of(proc.pid)
+    assert workers
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert "Traceback" not in err and "cvodes" not in err.lower()
+    st = stages(d)
+    assert json.loads((d / "manifest.json").read_text())["status"] == "interrupted"
+    assert any(v["status"] == "completed" for k, v in st.items() if k.startswith("case:"))
+    assert not any(v["status"] == "running" for v in st.values())
+    assert none_alive(workers, within=2.0)
+
+
+def test_workers_exit_when_the_main_process_is_killed(tmp_path):
+    d = write(tmp_path / "s", GRID)
+    proc = start_run(d, "--jobs", "2", "--quiet")
+    wait_for(d, lambda st: any(v.get("status") == "completed" for k, v in st.items() if k.startswith("case:")))
+    workers = workers_of(proc.pid)
+    assert workers
+    proc.kill()
+    proc.communicate(timeout=30)
+    assert none_alive(workers)
