@@ -10,7 +10,8 @@
     gearhbm schema > study.schema.json
 
 Exit codes: 0 success, 1 a stage failed or verification found differences, 2 invalid input
-(a bad study file: one line on stderr naming the field, nothing written), 130 interrupted by
+(a bad study file: one line on stderr naming the field, nothing written; or a study folder that
+another run holds, see ``.gearhbm.lock``, or that cannot be written), 130 interrupted by
 Ctrl-C (SIGINT), 143 stopped by SIGTERM (the same clean stop: finished work kept, the manifest
 says "interrupted", workers stopped).
 """
@@ -23,6 +24,7 @@ import sys
 from pathlib import Path
 
 from gearhbm.errors import ConfigError, GearHBMError
+from gearhbm.study.lock import StudyLockedError
 from gearhbm.study.stages.registry import only_choices
 from gearhbm.version import __version__
 
@@ -291,7 +293,7 @@ def main(argv=None) -> int:
     try:
         with INTERRUPTS:            # SIGTERM too becomes a KeyboardInterrupt, from the start
             return args.func(args)
-    except ConfigError as err:
+    except (ConfigError, StudyLockedError) as err:
         _err(str(err).replace("\n", " "))
         return EXIT_CONFIG
     except KeyboardInterrupt:

@@ -6,6 +6,7 @@ import json
 import multiprocessing
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -15,8 +16,9 @@ from pathlib import Path
 import pytest
 
 from gearhbm.study.config import loads_study
+from gearhbm.study.lock import LOCK, StudyLockedError
 from gearhbm.study.runner import run_study
-from study_snippets import GEAR_PAIR_MODEL
+from study_snippets import GEAR_PAIR_MODEL, coarse_numerics
 
 GRID = """
 [study]
@@ -214,3 +216,53 @@ def test_workers_exit_when_the_main_process_is_killed(tmp_path):
     proc.kill()
     proc.communicate(timeout=30)
     assert none_alive(workers)
+
+
+# --- the lock ----------------------------------------------------------------------------------------
+SMALL = """
+[study]
+name = "small"
+
+""" + GEAR_PAIR_MODEL + coarse_numerics(1.5) + """
+[figures]
+enabled = false
+"""
+
+
+def gearhbm(*args):
+    return subprocess.run([sys.executable, "-c", "import sys; from gearhbm.cli import main; sys.exit(main())", *args],
+                          capture_output=True, text=True, env={**os.environ, "MPLBACKEND": "Agg"}, timeout=120)
+
+
+def test_a_second_run_on_a_locked_folder_refuses_in_one_line(tmp_path):
+    # about 12 s of continuation: still running when the second run has started (then stopped)
+    d = write(tmp_path / "s", SLOW.replace("0.0004", "0.0001"))
+    first = start_run(d, "--quiet")
+    try:
+        wait_for(d, lambda st: (st.get("hbm") or {}).get("status") == "running")
+        lock = json.loads((d / LOCK).read_text())
+        assert lock["pid"] == first.pid and lock["host"] == socket.gethostname()
+        before = (d / "manifest.json").read_bytes()
+        second = gearhbm("run", str(d))
+        assert second.returncode == 2
+        assert second.stderr.count("\n") == 1 and "another gearhbm run" in second.stderr
+        assert f"pid {first.pid}" in second.stderr
+        assert (d / LOCK).is_file()
+    finally:
+        first.send_signal(signal.SIGINT)
+        first.communicate(timeout=60)
+    assert first.returncode == 130
+    assert not (d / LOCK).exists()                      # removed at exit
+    assert before != (d / "manifest.json").read_bytes()  # only by the first run
+
+
+def test_a_stale_lock_is_taken_over_and_removed_at_exit(tmp_path):
+    d = write(tmp_path / "s", SMALL)
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    (d / LOCK).write_text(json.dumps({"pid": int(dead.stdout), "host": socket.gethostname()}))
+    m = run_study(d, progress=False)
+    assert m["status"] == "completed" and not (d / LOCK).exists()
+    (d / LOCK).write_text(json.dumps({"pid": os.getpid(), "host": socket.gethostname()}))    # alive: refused
+    with pytest.raises(StudyLockedError):
+        run_study(d, progress=False)
+    assert (d / LOCK).is_file()

@@ -22,6 +22,7 @@ from gearhbm.results.status import Status, check_on_failure
 from gearhbm.study.config import STUDY_FILE, load_study, model_summary
 from gearhbm.study.executors import make_executor, run_tasks
 from gearhbm.study.interrupts import INTERRUPTS
+from gearhbm.study.lock import StudyLock
 from gearhbm.study.manifest import (MANIFEST, OK, ManifestWriter, StudyError, digests, environment, finished_inputs,
                                     is_fresh, now, read_manifest, retire, stored_stages)
 from gearhbm.study.optimization_schema import is_optimization_study
@@ -96,6 +97,8 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
     ------
     ConfigError
         The study file is invalid; nothing is written.
+    StudyLockedError
+        Another run holds the folder's lock (``.gearhbm.lock``), or the folder cannot be written.
     KeyboardInterrupt
         After recording the interrupted stage in the manifest.
     """
@@ -106,6 +109,11 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
     stages_planned = plan(cfg, only, draw=figures)
     check_options(cfg)
     directory = cfg.path.parent
+    with StudyLock(directory):          # one run at a time per folder
+        return _run_locked(cfg, directory, stages_planned, only, force, progress, on_failure, jobs, executor, values)
+
+
+def _run_locked(cfg, directory, stages_planned, only, force, progress, on_failure, jobs, executor, values) -> dict:
     old = read_manifest(directory)
     old_stages = stored_stages(old) or legacy_stages(old, cfg)
     known = configured(cfg)
