@@ -266,3 +266,33 @@ def test_a_stale_lock_is_taken_over_and_removed_at_exit(tmp_path):
     with pytest.raises(StudyLockedError):
         run_study(d, progress=False)
     assert (d / LOCK).is_file()
+
+
+# --- outputs missing behind the manifest's back -----------------------------------------------------
+WITH_NI = SMALL.replace("[figures]", """[ni]
+start = 1.0
+stop = 1.4
+step = 0.1
+transient_periods = 20
+record_periods = 4
+
+[figures]""")
+
+
+@pytest.mark.parametrize("recorded", ["none", "some"])
+def test_a_stage_whose_outputs_are_missing_is_rerun_and_verifies(tmp_path, recorded):
+    d = write(tmp_path / "s", WITH_NI)
+    run_study(d, progress=False)
+    want = (d / "results" / "branch.csv").read_bytes()
+    m = json.loads((d / "manifest.json").read_text())
+    outputs = m["stages"]["hbm"]["outputs"]
+    m["stages"]["hbm"]["outputs"] = {} if recorded == "none" else {"results/branch.json": outputs["results/branch.json"]}
+    (d / "manifest.json").write_text(json.dumps(m))
+    (d / "results" / "branch.csv").unlink()
+    m = run_study(d, progress=False)
+    assert m["stages"]["hbm"]["status"] == "completed"                  # rerun, not skipped
+    assert (d / "results" / "branch.csv").read_bytes() == want
+    assert set(m["stages"]["hbm"]["outputs"]) == set(outputs)
+    assert run_study(d, progress=False)["stages"]["hbm"]["status"] == "skipped"
+    v = gearhbm("verify", str(d), "--quiet")
+    assert v.returncode == 0, v.stdout + v.stderr

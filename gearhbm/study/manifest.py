@@ -138,16 +138,20 @@ def checked_outputs(directory: Path, entry: dict | None, patterns=None, stage: s
     return good
 
 
-def is_fresh(directory: Path, entry: dict | None, config_hash: str, patterns=None, stage: str = "") -> bool:
+def is_fresh(directory: Path, entry: dict | None, config_hash: str, patterns=None, stage: str = "",
+             required=()) -> bool:
     """A stage is up to date when it finished with this hash and its declared files are unchanged.
 
-    A record with no files, or with a file it may not name, is never up to date.
+    A record with no files, with a file it may not name, or without one of the `required` files
+    (those the stage writes on every run) is never up to date: a missing output is recomputed.
     """
     if not entry or entry.get("status") not in OK or entry.get("config_hash") != config_hash:
         return False
     raw = entry.get("outputs")
     outputs = checked_outputs(directory, entry, patterns, stage)
     if not outputs or not isinstance(raw, dict) or len(outputs) != len(raw):
+        return False
+    if any(rel not in outputs for rel in required):
         return False
     for rel, digest in outputs.items():
         p = inside(directory, rel)
@@ -167,6 +171,11 @@ def retire(directory: Path, entry: dict | None, keep=(), patterns=None, stage: s
         p = inside(directory, rel)
         if p is not None and p.is_file() and sha256_file(p) == digest:
             p.unlink()
+
+
+def literal(patterns) -> tuple:
+    """The patterns that name one file (no wildcard)."""
+    return tuple(p for p in (patterns or ()) if not any(c in p for c in "*?["))
 
 
 def digests(directory: Path, rels) -> dict:

@@ -24,7 +24,7 @@ from gearhbm.study.executors import make_executor, run_tasks
 from gearhbm.study.interrupts import INTERRUPTS
 from gearhbm.study.lock import StudyLock
 from gearhbm.study.manifest import (MANIFEST, OK, ManifestWriter, StudyError, digests, environment, finished_inputs,
-                                    is_fresh, now, read_manifest, retire, stored_stages)
+                                    is_fresh, literal, now, read_manifest, retire, stored_stages)
 from gearhbm.study.optimization_schema import is_optimization_study
 from gearhbm.study.optimizer import load_optimization_config
 from gearhbm.study.stages.base import Context, describe_info
@@ -201,7 +201,8 @@ def _run_stage(stage, ctx, old_stages, writer, force) -> list[str]:
     inputs = finished_inputs(stages, *stage.reads) if stage.reads[0] else {}
     h = stage.config_hash(cfg, inputs)
     prev = old_stages.get(name)
-    if not force and is_fresh(directory, prev, h, patterns, name):
+    required = literal(patterns) if stage.writes_all else ()
+    if not force and is_fresh(directory, prev, h, patterns, name, required):
         stages[name] = {**prev, "status": Status.SKIPPED, "wall_time_s": 0.0,
                         "computed_wall_time_s": prev.get("computed_wall_time_s", prev.get("wall_time_s"))}
         log(f"{name}: up to date, skipped", progress)

@@ -96,6 +96,7 @@ class Stage:
     on_task: Callable | None = None                # (Context, task stage or None) after each task
     load: Callable | None = None                   # (directory) -> its stored result, when skipped
     describe: Callable = describe_info             # info -> one line for the CLI
+    writes_all: bool = False                       # each run writes every literal output (none optional)
 
     @property
     def only(self) -> str:

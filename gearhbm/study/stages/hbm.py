@@ -85,6 +85,6 @@ def wants_branch(cfg) -> bool:
 STAGE = Stage(
     name="hbm", kinds=("single", "bifurcation"), per_case=True, sections=SECTIONS,
     config_hash=lambda cfg, inputs: cfg.section_hash(*SECTIONS),
-    outputs=lambda cfg: tuple(f"results/{f}" for f in FILES), run=run, enabled=wants_branch,
+    outputs=lambda cfg: tuple(f"results/{f}" for f in FILES), writes_all=True, run=run, enabled=wants_branch,
     load=lambda directory: Branch.load(directory / "results" / "branch"))
 STAGES = (STAGE,)

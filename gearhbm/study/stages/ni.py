@@ -53,7 +53,7 @@ def _stage(direction: str) -> Stage:
     return Stage(
         name=f"ni_{direction}", group="ni", kinds=("single",), per_case=True, sections=("model", "ni"),
         after=("hbm",), config_hash=lambda cfg, inputs: ni_hash(cfg, direction),
-        outputs=lambda cfg: tuple(f"results/sweep_{direction}.{e}" for e in ("csv", "npz", "json")),
+        outputs=lambda cfg: tuple(f"results/sweep_{direction}.{e}" for e in ("csv", "npz", "json")), writes_all=True,
         run=lambda ctx: run_sweep(ctx, direction),
         enabled=lambda cfg: cfg.ni is not None and direction in cfg.ni.directions,
         load=lambda directory: SweepResult.load(directory / "results" / f"sweep_{direction}"))

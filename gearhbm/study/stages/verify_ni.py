@@ -33,6 +33,6 @@ STAGE = Stage(
     after=("ni_up", "ni_down"), reads=(("ni_up", "ni_down"), (".npz",)),
     config_hash=lambda cfg, inputs: hash_of({"sections": cfg.section_hash("model", "verification"),
                                              "inputs": dict(sorted(inputs.items()))}),
-    outputs=lambda cfg: ("results/hbm_vs_ni.csv",), run=run,
+    outputs=lambda cfg: ("results/hbm_vs_ni.csv",), writes_all=True, run=run,
     enabled=lambda cfg: cfg.verification is not None and cfg.ni is not None)
 STAGES = (STAGE,)
