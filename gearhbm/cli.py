@@ -13,7 +13,9 @@ Exit codes: 0 success, 1 a stage failed or verification found differences, 2 inv
 (a bad study file: one line on stderr naming the field, nothing written; or a study folder that
 another run holds, see ``.gearhbm.lock``, or that cannot be written), 130 interrupted by
 Ctrl-C (SIGINT), 143 stopped by SIGTERM (the same clean stop: finished work kept, the manifest
-says "interrupted", workers stopped).
+says "interrupted", workers stopped), 3 a single-case run whose branch ended early (max_steps,
+step_too_small, left_range: the files are written, the stage is complete, but the branch does
+not reach the end of the continuation range).
 """
 from __future__ import annotations
 
@@ -29,6 +31,8 @@ from gearhbm.study.stages.registry import only_choices
 from gearhbm.version import __version__
 
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
+EXIT_ENDED_EARLY = 3
+ENDED_EARLY = ("max_steps", "step_too_small", "left_range")      # branch statuses short of the range
 
 
 def _err(msg: str) -> None:
@@ -132,6 +136,12 @@ def _cmd_run(args) -> int:
     if failed:
         _err(f"stage(s) {', '.join(failed)} failed; details in {Path(args.directory) / MANIFEST}")
         return EXIT_FAILED
+    hbm = manifest["stages"].get("hbm") or {}
+    ended = (hbm.get("info") or {}).get("result_status")
+    if ended in ENDED_EARLY and not any(k.startswith("case:") for k in manifest["stages"]):
+        _err(f"the branch ended early ({ended}: {(hbm.get('info') or {}).get('message') or 'see the manifest'}); "
+             "results written")
+        return EXIT_ENDED_EARLY
     return EXIT_OK
 
 

@@ -26,6 +26,7 @@ nothing).
 """
 from __future__ import annotations
 
+import atexit
 import hashlib
 import json
 import logging
@@ -178,7 +179,14 @@ def _private_dir() -> Path:
     """Per-process temporary folder for libraries when the cache is off or not writable."""
     if not _PRIVATE:
         _PRIVATE.append(Path(tempfile.mkdtemp(prefix="gearhbm_jit_")))
+        atexit.register(_remove_private_dir)
     return _PRIVATE[0]
+
+
+def _remove_private_dir() -> None:
+    """At exit: the private libraries are no longer loaded; leave nothing in the temp folder."""
+    while _PRIVATE:
+        shutil.rmtree(_PRIVATE.pop(), ignore_errors=True)
 
 
 def _write_atomic(path: Path, data: bytes) -> None:

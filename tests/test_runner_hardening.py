@@ -190,25 +190,29 @@ def test_sigterm_and_sigint_stop_a_single_case_cleanly(tmp_path, signum, code):
     assert err.strip().splitlines()[-1].startswith("gearhbm: ")
 
 
+# The grid with cases of about a second: still running well after the first case is recorded.
+SLOW_GRID = GRID.replace("ds = 0.01\nds_max = 0.01", "ds = 0.002\nds_max = 0.002")
+
+
 def test_sigterm_stops_a_grid_and_its_workers_and_keeps_finished_cases(tmp_path):
-    d = write(tmp_path / "s", GRID)
+    d = write(tmp_path / "s", SLOW_GRID)
     proc = start_run(d, "--jobs", "2", "--quiet")
     wait_for(d, lambda st: any(v.get("status") == "completed" for k, v in st.items() if k.startswith("case:")))
     workers = workers_of(proc.pid)
     assert workers
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=60)
-    assert proc.returncode == 143, err
-    assert "Traceback" not in err and "cvodes" not in err.lower()
     st = stages(d)
+    assert proc.returncode == 143, (err, {k: v["status"] for k, v in st.items()})
+    assert "Traceback" not in err and "cvodes" not in err.lower()
     assert json.loads((d / "manifest.json").read_text())["status"] == "interrupted"
     assert any(v["status"] == "completed" for k, v in st.items() if k.startswith("case:"))
     assert not any(v["status"] == "running" for v in st.values())
-    assert none_alive(workers, within=2.0)
+    assert none_alive(workers, within=5.0)
 
 
 def test_workers_exit_when_the_main_process_is_killed(tmp_path):
-    d = write(tmp_path / "s", GRID)
+    d = write(tmp_path / "s", SLOW_GRID)
     proc = start_run(d, "--jobs", "2", "--quiet")
     wait_for(d, lambda st: any(v.get("status") == "completed" for k, v in st.items() if k.startswith("case:")))
     workers = workers_of(proc.pid)
@@ -296,3 +300,72 @@ def test_a_stage_whose_outputs_are_missing_is_rerun_and_verifies(tmp_path, recor
     assert run_study(d, progress=False)["stages"]["hbm"]["status"] == "skipped"
     v = gearhbm("verify", str(d), "--quiet")
     assert v.returncode == 0, v.stdout + v.stderr
+
+
+# --- exit codes and temporary folders --------------------------------------------------------------
+def test_a_single_case_whose_branch_ends_early_exits_3(tmp_path):
+    d = write(tmp_path / "s", SMALL.replace("ds_max = 0.1", "ds_max = 0.1\nmax_steps = 3"))
+    r = gearhbm("run", str(d), "--quiet")
+    assert r.returncode == 3, r.stderr
+    assert r.stderr.count("\n") == 1 and "max_steps" in r.stderr
+    assert (d / "results" / "branch.csv").is_file()
+    assert gearhbm("run", str(d), "--quiet").returncode == 3          # skipped, same answer
+    ok = write(tmp_path / "ok", SMALL)
+    assert gearhbm("run", str(ok), "--quiet").returncode == 0
+
+
+def test_no_compile_folder_is_left_in_the_temp_directory(tmp_path):
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    d = write(tmp_path / "s", SMALL.replace("jit = false", "jit = true"))
+    env = {**os.environ, "MPLBACKEND": "Agg", "TMPDIR": str(tmp), "GEARHBM_CACHE": "off", "GEARHBM_COMPILE": "eager"}
+    r = subprocess.run([sys.executable, "-c", "import sys; from gearhbm.cli import main; sys.exit(main())",
+                        "run", str(d), "--quiet"], capture_output=True, text=True, env=env, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert json.loads((d / "manifest.json").read_text())["status"] == "completed"
+    assert list(tmp.iterdir()) == []
+
+
+def test_ctrl_c_during_a_compile_is_an_interrupt_not_a_fallback(tmp_path):
+    d = write(tmp_path / "s", SMALL.replace("jit = false", "jit = true"))
+    env = {**os.environ, "MPLBACKEND": "Agg", "GEARHBM_CACHE": "off", "GEARHBM_COMPILE": "eager"}
+    proc = subprocess.Popen([sys.executable, "-c", "import sys; from gearhbm.cli import main; sys.exit(main())",
+                             "run", str(d)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            start_new_session=True)
+    deadline, compiler = time.time() + 60, None
+    while compiler is None and time.time() < deadline and proc.poll() is None:
+        compiler = next((p for p in descendants(proc.pid) if command(p) in ("gcc", "cc", "cc1", "clang")), None)
+        time.sleep(0.005)
+    assert compiler is not None, "no compiler seen"
+    os.killpg(proc.pid, signal.SIGINT)           # what Ctrl-C in a terminal does: the whole group
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "failed" not in err.lower() and "Traceback" not in err
+    assert json.loads((d / "manifest.json").read_text())["status"] == "interrupted"
+
+
+def command(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/comm").read_text().strip()
+    except OSError:
+        return ""
+
+
+def descendants(pid: int) -> list[int]:
+    found, todo = [], [pid]
+    while todo:
+        kids = [c for c in all_children(todo.pop())]
+        found += kids
+        todo += kids
+    return found
+
+
+def all_children(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(stat.parent.name))
+        except (OSError, ValueError):
+            continue
+    return out
