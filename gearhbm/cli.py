@@ -11,7 +11,7 @@
 
 Exit codes: 0 success, 1 a stage failed or verification found differences, 2 invalid input
 (a bad study file: one line on stderr naming the field, nothing written; or a study folder that
-another run holds, see ``.gearhbm.lock``, or that cannot be written), 130 interrupted by
+another run holds, see ``.gearhbm.lock``, or that cannot be written into), 130 interrupted by
 Ctrl-C (SIGINT), 143 stopped by SIGTERM (the same clean stop: finished work kept, the manifest
 says "interrupted", workers stopped), 3 a single-case run whose branch ended early (max_steps,
 step_too_small, left_range: the files are written, the stage is complete, but the branch does
@@ -26,7 +26,7 @@ import sys
 from pathlib import Path
 
 from gearhbm.errors import ConfigError, GearHBMError
-from gearhbm.study.lock import StudyLockedError
+from gearhbm.study.lock import StudyFolderError
 from gearhbm.study.stages.registry import only_choices
 from gearhbm.version import __version__
 
@@ -303,7 +303,7 @@ def main(argv=None) -> int:
     try:
         with INTERRUPTS:            # SIGTERM too becomes a KeyboardInterrupt, from the start
             return args.func(args)
-    except (ConfigError, StudyLockedError) as err:
+    except (ConfigError, StudyFolderError) as err:
         _err(str(err).replace("\n", " "))
         return EXIT_CONFIG
     except KeyboardInterrupt:

@@ -369,3 +369,49 @@ def all_children(pid: int) -> list[int]:
         except (OSError, ValueError):
             continue
     return out
+
+
+# --- a study folder in a state the run cannot use ------------------------------------------------------
+def test_a_rerun_of_an_up_to_date_study_leaves_the_manifest_alone(tmp_path):
+    d = write(tmp_path / "s", WITH_NI)
+    run_study(d, progress=False)
+    before = (d / "manifest.json").stat().st_mtime_ns, (d / "manifest.json").read_bytes()
+    m = run_study(d, progress=False)
+    assert {v["status"] for v in m["stages"].values()} == {"skipped"}
+    assert ((d / "manifest.json").stat().st_mtime_ns, (d / "manifest.json").read_bytes()) == before
+
+
+@pytest.mark.parametrize("spoil", ["manifest_is_a_folder", "results_is_a_file", "figures_is_a_file"])
+def test_a_folder_the_run_cannot_write_into_is_refused_in_one_line_before_computing(tmp_path, spoil):
+    d = write(tmp_path / "s", WITH_NI.replace("enabled = false", "enabled = true"))
+    if spoil == "manifest_is_a_folder":
+        (d / "manifest.json").mkdir()
+    else:
+        (d / spoil.split("_")[0]).write_text("not a folder")
+    r = gearhbm("run", str(d))
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.count("\n") == 1 and r.stderr.startswith("gearhbm: error: ") and "Traceback" not in r.stderr
+    assert sorted(p.name for p in d.iterdir()) == sorted(["study.toml", spoil.split("_")[0] + (
+        ".json" if spoil == "manifest_is_a_folder" else "")])
+
+
+def test_stages_hbm_a_string_is_ignored_and_rerun(tmp_path):
+    d = write(tmp_path / "s", SMALL)
+    run_study(d, progress=False)
+    m = json.loads((d / "manifest.json").read_text())
+    m["stages"]["hbm"] = "completed"
+    (d / "manifest.json").write_text(json.dumps(m))
+    r = gearhbm("run", str(d), "--quiet")
+    assert r.returncode == 0 and r.stderr == ""
+    assert stages(d)["hbm"]["status"] == "completed"
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
+def test_a_read_only_study_folder_is_refused_in_one_line(tmp_path):
+    d = write(tmp_path / "s", SMALL)
+    d.chmod(0o555)
+    try:
+        r = gearhbm("run", str(d))
+    finally:
+        d.chmod(0o755)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "not writable" in r.stderr

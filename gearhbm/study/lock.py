@@ -19,8 +19,26 @@ LOCK = ".gearhbm.lock"
 _UNREADABLE_GRACE_S = 10.0      # a lock with no owner yet may be one just being written
 
 
-class StudyLockedError(GearHBMError, RuntimeError):
+class StudyFolderError(GearHBMError, RuntimeError):
+    """The study folder cannot be used as it is (not writable, a file where a folder belongs...)."""
+
+
+class StudyLockedError(StudyFolderError):
     """Another run holds the study folder's lock (or the folder cannot be written)."""
+
+
+def check_folder(directory, manifest: str, folders=()) -> None:
+    """Refuse, before computing, a folder the run could not write its files into."""
+    directory = Path(directory)
+    m = directory / manifest
+    if (m.exists() or m.is_symlink()) and not m.is_file():
+        raise StudyFolderError(f"{m}: is not a file (remove or rename it)")
+    for name in folders:
+        sub = directory / name
+        if (sub.exists() or sub.is_symlink()) and not sub.is_dir():
+            raise StudyFolderError(f"{sub}: is not a folder (the study writes its files there; remove or rename it)")
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise StudyFolderError(f"{directory}: the study folder is not writable")
 
 
 def _owner(path: Path) -> dict | None:

@@ -208,13 +208,35 @@ class ManifestWriter:
     every run.
     """
 
-    def __init__(self, directory: Path, data: dict, stages: dict, order=()):
+    def __init__(self, directory: Path, data: dict, stages: dict, order=(), previous: dict | None = None):
         self.directory = Path(directory)
         self.stages = stages
         self.order = tuple(order)
         self.data = {"manifest_version": MANIFEST_VERSION, **data, "stages": stages, "outputs": {}}
+        self._previous = previous or {}
+        self._written = False
+
+    def unchanged(self) -> bool:
+        """Nothing to record yet: a completed run of the same study file whose stages all skip.
+
+        Such a run leaves manifest.json as it is (a rerun of an up-to-date study writes nothing).
+        """
+        prev = self._previous
+        if self._written or prev.get("status") != Status.COMPLETED:
+            return False
+        before = stored_stages(prev)
+        if set(self.stages) != set(before):
+            return False
+        # each stage skipped, or not reached yet (still its previous record)
+        if any(e.get("status") != Status.SKIPPED and e != before[name] for name, e in self.stages.items()):
+            return False
+        key = ("study_toml_sha256", "normalized_sha256")
+        return all((prev.get("config") or {}).get(k) == self.data["config"].get(k) for k in key)
 
     def save(self) -> None:
+        if self.unchanged():
+            return
+        self._written = True
         outputs = {}
         names = [n for n in self.order if n in self.stages] + [n for n in self.stages if n not in self.order]
         for name in names:

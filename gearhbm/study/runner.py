@@ -22,7 +22,7 @@ from gearhbm.results.status import Status, check_on_failure
 from gearhbm.study.config import STUDY_FILE, load_study, model_summary
 from gearhbm.study.executors import make_executor, run_tasks
 from gearhbm.study.interrupts import INTERRUPTS
-from gearhbm.study.lock import StudyLock
+from gearhbm.study.lock import StudyLock, check_folder
 from gearhbm.study.manifest import (MANIFEST, OK, ManifestWriter, StudyError, digests, environment, finished_inputs,
                                     is_fresh, literal, now, read_manifest, retire, stored_stages)
 from gearhbm.study.optimization_schema import is_optimization_study
@@ -109,6 +109,8 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
     stages_planned = plan(cfg, only, draw=figures)
     check_options(cfg)
     directory = cfg.path.parent
+    check_folder(directory, MANIFEST, folders={pat.split("/")[0] for st in configured(cfg)
+                                               for pat in (st.outputs(cfg) or ()) if "/" in pat})
     with StudyLock(directory):          # one run at a time per folder
         return _run_locked(cfg, directory, stages_planned, only, force, progress, on_failure, jobs, executor, values)
 
@@ -132,7 +134,7 @@ def _run_locked(cfg, directory, stages_planned, only, force, progress, on_failur
             "config": {"study_toml_sha256": sha256_file(cfg.path), "normalized_sha256": cfg.config_hash(),
                        "normalized": cfg.to_dict()},
             "model": model_summary(cfg.params())}
-    writer = ManifestWriter(directory, data, stages, order=[s.name for s in known])
+    writer = ManifestWriter(directory, data, stages, order=[s.name for s in known], previous=old)
     ctx = Context(cfg, directory, progress=progress, stages=stages,
                   values=values if values is not None else {}, memo={"force": force, "collect": values is not None})
     t_run = time.perf_counter()
