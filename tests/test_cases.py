@@ -278,8 +278,9 @@ panels = [[0.8, 0.9], [0.9, 1.0]]
     np.testing.assert_allclose(per["Lambda"], [0.8, 0.85, 0.9, 0.95, 1.0])
     assert len(pts["Lambda"]) == 5 * 8 and set(pts) >= {"Lambda", "k", "p1", "v1"}
     assert (d / "figures" / "bifurcation.png").is_file()
+    before = (d / "manifest.json").read_bytes()
     assert main(["run", str(d), "--quiet"]) == 0
-    assert set(statuses(d).values()) == {"skipped"}
+    assert (d / "manifest.json").read_bytes() == before       # every stage skipped: the manifest is left alone
 
 
 def test_upper_state_takes_the_largest_solution():

@@ -109,6 +109,7 @@ class LocalExecutor(Executor):
         self._context = multiprocessing.get_context("spawn")
         self._started = self._context.SimpleQueue()     # (task id, worker pid) when a task starts
         self._ids: dict = {}                            # future -> task id
+        self._where: dict = {}                          # task id -> pid of the worker it started in
         self._next = 0
         self._workers: dict = {}                        # pid -> Process, every worker of this pool
         self._pool = self._new_pool()
@@ -135,18 +136,19 @@ class LocalExecutor(Executor):
     def casualties(self, futures) -> set:
         """Of the futures failed by a broken pool, those whose own worker died (not terminated after).
 
-        When no worker can be named, every future that had started counts (a task that kills its
-        worker each time must not be retried forever).
+        None when the worker died idle. Without the pool's process table, every future that had
+        started counts (a task that kills its worker each time must not be retried forever).
         """
         self._pool.shutdown(wait=True)                  # the broken pool joins its workers first
-        where = {}
         while not self._started.empty():
             task, pid = self._started.get()
-            where[task] = pid
-        started = {f: where[self._ids[f]] for f in futures if self._ids.get(f) in where}
-        died = {f for f, pid in started.items() if pid in self._workers
-                and self._workers[pid].exitcode not in (None, -signal.SIGTERM)}
-        return died or set(started) or set(futures)
+            self._where[task] = pid
+        started = {f: self._where[self._ids[f]] for f in futures if self._ids.get(f) in self._where}
+        if not self._workers:
+            return set(started) or set(futures)
+        # The pool terminates (SIGTERM) its other workers after a break; any other end is a death.
+        dead = {pid for pid, proc in self._workers.items() if proc.exitcode not in (None, -signal.SIGTERM)}
+        return {f for f, pid in started.items() if pid in dead}
 
     def restart(self) -> None:
         """A new pool after a worker died (the old one is unusable)."""
@@ -306,6 +308,7 @@ def run_tasks(tasks, directory: Path, stages: dict, old: dict, save, executor: E
     log(f"{len(todo)} task(s) to run", progress)
     futures, failed, seen = {}, [], set()
     counter = _Counter(len(todo))
+    idle_breaks = 0
     try:
         while todo:
             broken = _run_round(todo, futures, seen, directory, stages, failed, counter, progress, save, executor,
@@ -314,6 +317,9 @@ def run_tasks(tasks, directory: Path, stages: dict, old: dict, save, executor: E
                 break
             # A worker died (killed, out of memory, crashed): its own case fails, the others rerun.
             dead = executor.casualties(broken)
+            idle_breaks = 0 if dead or len(broken) < len(todo) else idle_breaks + 1
+            if idle_breaks >= 3:            # breaks with no progress and nobody to blame: give up on them
+                dead = set(broken)
             for fut in dead:
                 t = futures[fut]
                 stages[t.stage].update(status="failed", error="worker died (the process running this task "
