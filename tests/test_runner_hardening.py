@@ -415,3 +415,18 @@ def test_a_read_only_study_folder_is_refused_in_one_line(tmp_path):
     finally:
         d.chmod(0o755)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "not writable" in r.stderr
+
+
+def test_no_solver_error_text_when_stopped_inside_cvodes(tmp_path):
+    d = write(tmp_path / "s", WITH_NI.replace("step = 0.1", "step = 0.002").replace("transient_periods = 20",
+                                                                                  "transient_periods = 200"))
+    proc = start_run(d)
+    wait_for(d, lambda st: (st.get("ni_up") or {}).get("status") == "running")
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err
+    assert stages(d)["ni_up"]["status"] == "interrupted"
+    for text in ("rhs failed", "unrecoverable", "KeyboardInterrupt", "Traceback"):
+        assert text not in err, err
+    assert err.rstrip().splitlines()[-1].startswith("gearhbm: error: terminated")

@@ -1,7 +1,9 @@
 """Ctrl-C and SIGTERM during a study: remembered even when a C++ solver swallows the interrupt."""
 from __future__ import annotations
 
+import os
 import signal
+import sys
 import threading
 
 
@@ -13,12 +15,17 @@ class Interrupts:
     CasADi runs Python callbacks inside CVODES; a KeyboardInterrupt raised there comes back as an
     integrator failure ("psetup failed: KeyboardInterrupt"), and the sweep would go on. The flag
     set by our handler survives that, and the progress callbacks and the stage loop check it.
+
+    From the signal until the runner has caught the interrupt, file descriptor 2 goes to the null
+    device: what a C++ solver prints about the aborted step ("rhs failed: KeyboardInterrupt",
+    "the right-hand side routine failed") is noise, not an error of the study.
     """
 
     def __init__(self):
         self.flag = False
         self.signum: int | None = None
         self._saved: list = []         # per nested `with`: the handlers it replaced
+        self._stderr: int | None = None  # the real fd 2 while it is muted
 
     def __enter__(self):
         self.flag, self.signum = False, None
@@ -36,13 +43,43 @@ class Interrupts:
     def _handler(self, signum, frame):
         self.flag = True
         self.signum = signum
+        self._mute_stderr()
         raise KeyboardInterrupt
+
+    def _mute_stderr(self) -> None:
+        if self._stderr is not None:
+            return
+        try:
+            sys.stderr.flush()
+        except Exception:          # e.g. interrupted in the middle of a write to stderr
+            pass
+        try:
+            saved = os.dup(2)
+            null = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(null, 2)
+            os.close(null)
+            self._stderr = saved
+        except OSError:
+            pass
+
+    def restore_stderr(self) -> None:
+        """Give fd 2 back (after the interrupt was caught); a no-op when it is not muted."""
+        if self._stderr is None:
+            return
+        try:
+            sys.stderr.flush()
+        except Exception:
+            pass
+        os.dup2(self._stderr, 2)
+        os.close(self._stderr)
+        self._stderr = None
 
     def check(self):
         if self.flag:
             raise KeyboardInterrupt
 
     def __exit__(self, *exc):
+        self.restore_stderr()
         for signum, old in (self._saved.pop() if self._saved else {}).items():
             signal.signal(signum, old)
         return False

@@ -155,6 +155,7 @@ def _run_locked(cfg, directory, stages_planned, only, force, progress, on_failur
                 else:
                     failed += _run_stage(stage, ctx, old_stages, writer, force)
     except KeyboardInterrupt:
+        INTERRUPTS.restore_stderr()
         for stage in stages_planned:
             if stage.on_task is not None and stage.run is None:
                 stage.on_task(ctx, None)        # tasks recorded after Ctrl-C are in the table too
