@@ -26,12 +26,14 @@ nothing).
 """
 from __future__ import annotations
 
+import atexit
 import hashlib
 import json
 import logging
 import os
 import platform
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -161,6 +163,10 @@ def _compile(function: ca.Function, folder: Path) -> Path:
     if not path:
         raise CompileError(f"no C compiler '{COMPILER}' on PATH")
     run = subprocess.run([path, *FLAGS, str(src), "-o", str(lib)], capture_output=True, text=True)
+    if run.returncode in (-signal.SIGINT, -signal.SIGTERM):
+        # The compiler was stopped by a Ctrl-C (or SIGTERM) meant for us: an interrupt, not a
+        # compile failure to fall back from.
+        raise KeyboardInterrupt
     if run.returncode != 0 or not lib.exists():
         raise CompileError(f"{COMPILER} failed: {(run.stderr or run.stdout).strip()[:300]}")
     return lib
@@ -173,7 +179,14 @@ def _private_dir() -> Path:
     """Per-process temporary folder for libraries when the cache is off or not writable."""
     if not _PRIVATE:
         _PRIVATE.append(Path(tempfile.mkdtemp(prefix="gearhbm_jit_")))
+        atexit.register(_remove_private_dir)
     return _PRIVATE[0]
+
+
+def _remove_private_dir() -> None:
+    """At exit: the private libraries are no longer loaded; leave nothing in the temp folder."""
+    while _PRIVATE:
+        shutil.rmtree(_PRIVATE.pop(), ignore_errors=True)
 
 
 def _write_atomic(path: Path, data: bytes) -> None:

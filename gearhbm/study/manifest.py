@@ -138,16 +138,20 @@ def checked_outputs(directory: Path, entry: dict | None, patterns=None, stage: s
     return good
 
 
-def is_fresh(directory: Path, entry: dict | None, config_hash: str, patterns=None, stage: str = "") -> bool:
+def is_fresh(directory: Path, entry: dict | None, config_hash: str, patterns=None, stage: str = "",
+             required=()) -> bool:
     """A stage is up to date when it finished with this hash and its declared files are unchanged.
 
-    A record with no files, or with a file it may not name, is never up to date.
+    A record with no files, with a file it may not name, or without one of the `required` files
+    (those the stage writes on every run) is never up to date: a missing output is recomputed.
     """
     if not entry or entry.get("status") not in OK or entry.get("config_hash") != config_hash:
         return False
     raw = entry.get("outputs")
     outputs = checked_outputs(directory, entry, patterns, stage)
     if not outputs or not isinstance(raw, dict) or len(outputs) != len(raw):
+        return False
+    if any(rel not in outputs for rel in required):
         return False
     for rel, digest in outputs.items():
         p = inside(directory, rel)
@@ -167,6 +171,11 @@ def retire(directory: Path, entry: dict | None, keep=(), patterns=None, stage: s
         p = inside(directory, rel)
         if p is not None and p.is_file() and sha256_file(p) == digest:
             p.unlink()
+
+
+def literal(patterns) -> tuple:
+    """The patterns that name one file (no wildcard)."""
+    return tuple(p for p in (patterns or ()) if not any(c in p for c in "*?["))
 
 
 def digests(directory: Path, rels) -> dict:
@@ -199,13 +208,35 @@ class ManifestWriter:
     every run.
     """
 
-    def __init__(self, directory: Path, data: dict, stages: dict, order=()):
+    def __init__(self, directory: Path, data: dict, stages: dict, order=(), previous: dict | None = None):
         self.directory = Path(directory)
         self.stages = stages
         self.order = tuple(order)
         self.data = {"manifest_version": MANIFEST_VERSION, **data, "stages": stages, "outputs": {}}
+        self._previous = previous or {}
+        self._written = False
+
+    def unchanged(self) -> bool:
+        """Nothing to record yet: a completed run of the same study file whose stages all skip.
+
+        Such a run leaves manifest.json as it is (a rerun of an up-to-date study writes nothing).
+        """
+        prev = self._previous
+        if self._written or prev.get("status") != Status.COMPLETED:
+            return False
+        before = stored_stages(prev)
+        if set(self.stages) != set(before):
+            return False
+        # each stage skipped, or not reached yet (still its previous record)
+        if any(e.get("status") != Status.SKIPPED and e != before[name] for name, e in self.stages.items()):
+            return False
+        key = ("study_toml_sha256", "normalized_sha256")
+        return all((prev.get("config") or {}).get(k) == self.data["config"].get(k) for k in key)
 
     def save(self) -> None:
+        if self.unchanged():
+            return
+        self._written = True
         outputs = {}
         names = [n for n in self.order if n in self.stages] + [n for n in self.stages if n not in self.order]
         for name in names:

@@ -22,8 +22,9 @@ from gearhbm.results.status import Status, check_on_failure
 from gearhbm.study.config import STUDY_FILE, load_study, model_summary
 from gearhbm.study.executors import make_executor, run_tasks
 from gearhbm.study.interrupts import INTERRUPTS
+from gearhbm.study.lock import StudyLock, check_folder
 from gearhbm.study.manifest import (MANIFEST, OK, ManifestWriter, StudyError, digests, environment, finished_inputs,
-                                    is_fresh, now, read_manifest, retire, stored_stages)
+                                    is_fresh, literal, now, read_manifest, retire, stored_stages)
 from gearhbm.study.optimization_schema import is_optimization_study
 from gearhbm.study.optimizer import load_optimization_config
 from gearhbm.study.stages.base import Context, describe_info
@@ -96,6 +97,8 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
     ------
     ConfigError
         The study file is invalid; nothing is written.
+    StudyLockedError
+        Another run holds the folder's lock (``.gearhbm.lock``), or the folder cannot be written.
     KeyboardInterrupt
         After recording the interrupted stage in the manifest.
     """
@@ -106,6 +109,13 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
     stages_planned = plan(cfg, only, draw=figures)
     check_options(cfg)
     directory = cfg.path.parent
+    check_folder(directory, MANIFEST, folders={pat.split("/")[0] for st in configured(cfg)
+                                               for pat in (st.outputs(cfg) or ()) if "/" in pat})
+    with StudyLock(directory):          # one run at a time per folder
+        return _run_locked(cfg, directory, stages_planned, only, force, progress, on_failure, jobs, executor, values)
+
+
+def _run_locked(cfg, directory, stages_planned, only, force, progress, on_failure, jobs, executor, values) -> dict:
     old = read_manifest(directory)
     old_stages = stored_stages(old) or legacy_stages(old, cfg)
     known = configured(cfg)
@@ -124,7 +134,7 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
             "config": {"study_toml_sha256": sha256_file(cfg.path), "normalized_sha256": cfg.config_hash(),
                        "normalized": cfg.to_dict()},
             "model": model_summary(cfg.params())}
-    writer = ManifestWriter(directory, data, stages, order=[s.name for s in known])
+    writer = ManifestWriter(directory, data, stages, order=[s.name for s in known], previous=old)
     ctx = Context(cfg, directory, progress=progress, stages=stages,
                   values=values if values is not None else {}, memo={"force": force, "collect": values is not None})
     t_run = time.perf_counter()
@@ -145,6 +155,7 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
                 else:
                     failed += _run_stage(stage, ctx, old_stages, writer, force)
     except KeyboardInterrupt:
+        INTERRUPTS.restore_stderr()
         for stage in stages_planned:
             if stage.on_task is not None and stage.run is None:
                 stage.on_task(ctx, None)        # tasks recorded after Ctrl-C are in the table too
@@ -193,7 +204,8 @@ def _run_stage(stage, ctx, old_stages, writer, force) -> list[str]:
     inputs = finished_inputs(stages, *stage.reads) if stage.reads[0] else {}
     h = stage.config_hash(cfg, inputs)
     prev = old_stages.get(name)
-    if not force and is_fresh(directory, prev, h, patterns, name):
+    required = literal(patterns) if stage.writes_all else ()
+    if not force and is_fresh(directory, prev, h, patterns, name, required):
         stages[name] = {**prev, "status": Status.SKIPPED, "wall_time_s": 0.0,
                         "computed_wall_time_s": prev.get("computed_wall_time_s", prev.get("wall_time_s"))}
         log(f"{name}: up to date, skipped", progress)
