@@ -65,15 +65,19 @@ def result_files(d: Path) -> dict:
             if p.name != "timing.csv"}
 
 
-def _kill_one_worker_after_first_case(d: Path, killed: list) -> None:
-    """SIGKILL one worker of this process once a case is recorded (workers busy, none idle)."""
+def _kill_one_worker_after_first_case(d: Path, killed: list, before: set) -> None:
+    """SIGKILL one worker of this run once a case is recorded (workers busy, none idle).
+
+    `before`: pids of child processes that existed before the run (left by earlier tests of the
+    session, e.g. a Dask cluster's), which are not this run's workers.
+    """
     deadline = time.time() + 60
     while time.time() < deadline:
         try:
             done = [k for k, v in stages(d).items() if k.startswith("case:") and v.get("status") == "completed"]
         except (OSError, ValueError, KeyError):
             done = []
-        workers = [p for p in multiprocessing.active_children() if p.is_alive()]
+        workers = [p for p in multiprocessing.active_children() if p.is_alive() and p.pid not in before]
         if done and workers:
             os.kill(workers[0].pid, signal.SIGKILL)
             killed.append(workers[0].pid)
@@ -86,7 +90,8 @@ def test_a_killed_worker_costs_only_its_own_case(tmp_path):
     run_study(ref, progress=False, figures=False)
     d = write(tmp_path / "s", GRID)
     killed: list = []
-    watcher = threading.Thread(target=_kill_one_worker_after_first_case, args=(d, killed))
+    before = {p.pid for p in multiprocessing.active_children()}
+    watcher = threading.Thread(target=_kill_one_worker_after_first_case, args=(d, killed, before))
     watcher.start()
     m = run_study(d, progress=False, jobs=2, figures=False)
     watcher.join()
