@@ -1,6 +1,7 @@
 """The ``gearhbm`` command.
 
     gearhbm run DIR [--only STAGE] [--force] [--quiet] [--jobs N | --scheduler tcp://HOST:PORT]
+                    [--max-wall-time SECONDS]
     gearhbm info DIR | STUDY_TOML | PRESET [--convention paper|physical] [--json]
     gearhbm check DIR [DIR ...]
     gearhbm verify DIR [--rtol 1e-6]
@@ -15,7 +16,9 @@ another run holds, see ``.gearhbm.lock``, or that cannot be written into), 130 i
 Ctrl-C (SIGINT), 143 stopped by SIGTERM (the same clean stop: finished work kept, the manifest
 says "interrupted", workers stopped), 3 a single-case run whose branch ended early (max_steps,
 step_too_small, left_range: the files are written, the stage is complete, but the branch does
-not reach the end of the continuation range).
+not reach the end of the continuation range), 4 stopped at the time limit (``--max-wall-time``
+or ``[run] max_wall_time``: the same clean stop as Ctrl-C, the manifest says "time_limit"; a
+rerun resumes).
 """
 from __future__ import annotations
 
@@ -32,6 +35,7 @@ from gearhbm.version import __version__
 
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
 EXIT_ENDED_EARLY = 3
+EXIT_TIME_LIMIT = 4
 ENDED_EARLY = ("max_steps", "step_too_small", "left_range")      # branch statuses short of the range
 
 
@@ -125,13 +129,16 @@ def _cmd_run(args) -> int:
         raise ConfigError("--jobs", args.jobs, "an integer >= 1")
     executor = make_executor(args.jobs, args.scheduler) if args.scheduler else None
     manifest = run_study(args.directory, only=args.only, force=args.force, progress=not args.quiet,
-                         jobs=args.jobs, executor=executor)
+                         jobs=args.jobs, executor=executor, max_wall_time=getattr(args, "max_wall_time", None))
     if not args.quiet:
         print(f"{manifest['study'].get('name') or args.directory}: {manifest['status']} "
               f"in {manifest['wall_time_s']:.1f} s")
         print("\n".join(stage_summary(manifest)))
         if "summary" in manifest and isinstance(manifest["summary"], dict):
             print(json.dumps(manifest["summary"], indent=1, default=str))
+    if manifest["status"] == "time_limit":
+        _err(manifest.get("message") or "stopped at the time limit")
+        return EXIT_TIME_LIMIT
     failed = [k for k, v in manifest["stages"].items() if v.get("status") == "failed"]
     if failed:
         _err(f"stage(s) {', '.join(failed)} failed; details in {Path(args.directory) / MANIFEST}")
@@ -256,6 +263,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="worker processes for the cases of a multi-case or bifurcation study (default 1)")
     r.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                    help="run the cases on this Dask scheduler instead of local processes (pip install 'gearhbm[dask]')")
+    r.add_argument("--max-wall-time", type=float, default=None, metavar="SECONDS",
+                   help="stop cleanly after this many seconds (finished work kept, exit 4; overrides [run] max_wall_time)")
     r.set_defaults(func=_cmd_run)
 
     i = sub.add_parser("info", help="dimensionless coefficients, natural frequencies, static deflections")

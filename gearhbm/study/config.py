@@ -33,20 +33,22 @@ from gearhbm.study.model_section import (DIMENSIONLESS_KEYS, GEAR_KEYS, STIFFNES
                                          ModelSection)
 from gearhbm.study.sections import (FIGURE_FORMATS, FIGURE_IDS, FIGURE_KINDS, LAMBDA_NAMES,
                                     STUDY_KINDS, SWEEPS, BifurcationSection, ContinuationSection,
-                                    FiguresSection, HbmSection, NiSection, StabilitySection, StudySection,
-                                    SubharmonicsSection, VerificationSection)
+                                    FiguresSection, HbmSection, NiSection, RunSection, StabilitySection,
+                                    StudySection, SubharmonicsSection, VerificationSection)
 
 # The public names of the study-file schema (the sections live in their own modules).
 __all__ = ["STUDY_FILE", "SECTIONS", "CASE_SECTIONS", "StudyConfig", "load_study", "loads_study", "read_toml",
            "study_path", "build_model", "build_params", "model_summary", "ModelSection", "StudySection",
            "HbmSection", "ContinuationSection", "StabilitySection", "NiSection", "FiguresSection",
-           "VerificationSection", "SubharmonicsSection", "BifurcationSection", "MapsSection", "DIMENSIONLESS_KEYS",
+           "VerificationSection", "SubharmonicsSection", "BifurcationSection", "MapsSection", "RunSection", "DIMENSIONLESS_KEYS",
            "GEAR_KEYS", "STIFFNESS_TABLE_KEYS", "FIGURE_FORMATS", "FIGURE_IDS", "FIGURE_KINDS", "STUDY_KINDS",
            "SWEEPS", "LAMBDA_NAMES"]
 
 STUDY_FILE = "study.toml"
 SECTIONS = ("study", "model", "gears", "hbm", "continuation", "stability", "ni", "figures", "cases", "grid",
-            "bifurcation", "verification", "subharmonics", "maps")
+            "bifurcation", "verification", "subharmonics", "maps", "run")
+# Sections about how a run is carried out, not what it computes: outside every hash.
+UNHASHED = ("run",)
 
 
 @dataclass(frozen=True)
@@ -68,6 +70,7 @@ class StudyConfig:
     verification: VerificationSection | None = None
     subharmonics: SubharmonicsSection | None = None
     maps: MapsSection | None = None         # kind "cases"
+    run: RunSection | None = None           # [run]: the wall-time limit (no hash covers it)
 
     @property
     def kind(self) -> str:
@@ -139,6 +142,8 @@ class StudyConfig:
                                                         lambda case: cls.from_dict(case, memo=memo)))
         if "maps" in d:
             cfg = dataclasses.replace(cfg, maps=_maps_section(d["maps"], cfg))
+        if "run" in d:
+            cfg = dataclasses.replace(cfg, run=RunSection.from_dict(d["run"]))
         return cfg
 
     def validate(self, p: ModelParams | None = None, window: tuple | None = None) -> ModelParams:
@@ -198,7 +203,7 @@ class StudyConfig:
             d["cases"] = [dict(c) for c in self.case_specs]
         if self.grid:
             d["grid"] = dict(self.grid)
-        for name in ("bifurcation", "verification", "subharmonics", "maps"):
+        for name in ("bifurcation", "verification", "subharmonics", "maps", "run"):
             sec = getattr(self, name)
             if sec is not None:
                 d[name] = sec.to_dict()
@@ -207,14 +212,15 @@ class StudyConfig:
     def section_hash(self, *names) -> str:
         """sha256 of the normalized sections `names` (and the resolved model numbers)."""
         full = self.to_dict()
-        payload = {n: full.get(n) for n in names}
+        payload = {n: full.get(n) for n in names if n not in UNHASHED}
         if "model" in names:
             payload["model_params"] = model_summary(self.params())
         return sha256_text(json.dumps(payload, sort_keys=True, default=str))
 
     def config_hash(self) -> str:
-        """sha256 of the whole normalized study."""
-        return sha256_text(json.dumps(self.to_dict(), sort_keys=True, default=str))
+        """sha256 of the whole normalized study ([run] left out: a time limit changes no result)."""
+        d = {k: x for k, x in self.to_dict().items() if k not in UNHASHED}
+        return sha256_text(json.dumps(d, sort_keys=True, default=str))
 
     def params(self) -> ModelParams:
         return self.model.params()
@@ -286,7 +292,7 @@ def _maps_section(d: dict, cfg: StudyConfig) -> MapsSection:
 
 def _base_dict(d: dict) -> dict:
     """The study without its case list: what every case patches."""
-    out = {k: x for k, x in d.items() if k not in ("cases", "grid", "bifurcation", "maps")}
+    out = {k: x for k, x in d.items() if k not in ("cases", "grid", "bifurcation", "maps", "run")}
     if "study" in out:          # each case is a single study
         out["study"] = {k: x for k, x in out["study"].items() if k != "kind"}
     return out

@@ -5,6 +5,7 @@ import os
 import signal
 import sys
 import threading
+import time
 
 
 class Interrupts:
@@ -19,16 +20,25 @@ class Interrupts:
     From the signal until the runner has caught the interrupt, file descriptor 2 goes to the null
     device: what a C++ solver prints about the aborted step ("rhs failed: KeyboardInterrupt",
     "the right-hand side routine failed") is noise, not an error of the study.
+
+    A wall-time limit (:meth:`arm`) takes the same path: when it runs out, SIGALRM (main thread)
+    or the next :meth:`check` (any thread) raises the KeyboardInterrupt, and ``timed_out`` tells
+    the runner to record ``time_limit`` instead of ``interrupted``.
     """
 
     def __init__(self):
         self.flag = False
         self.signum: int | None = None
+        self.timed_out = False
+        self.limit: float | None = None     # seconds of the armed limit (for the messages)
+        self._deadline: float | None = None  # time.monotonic() when it runs out
+        self._alarm = False                 # our SIGALRM handler and timer are installed
+        self._alarm_old = None
         self._saved: list = []         # per nested `with`: the handlers it replaced
         self._stderr: int | None = None  # the real fd 2 while it is muted
 
     def __enter__(self):
-        self.flag, self.signum = False, None
+        self.flag, self.signum, self.timed_out = False, None, False
         old = {}
         if threading.current_thread() is threading.main_thread():
             # Only where nobody else installed a handler (a host program keeps its own; an
@@ -74,11 +84,38 @@ class Interrupts:
         os.close(self._stderr)
         self._stderr = None
 
+    def arm(self, seconds: float | None) -> None:
+        """Stop the run like an interrupt once `seconds` have passed (None: no limit)."""
+        self.disarm()
+        if seconds is None:
+            return
+        self.limit, self._deadline = float(seconds), time.monotonic() + float(seconds)
+        if threading.current_thread() is threading.main_thread() and hasattr(signal, "setitimer"):
+            if signal.getsignal(signal.SIGALRM) in (signal.SIG_DFL, None):
+                self._alarm_old = signal.signal(signal.SIGALRM, self._alarm_handler)
+                self._alarm = True
+                signal.setitimer(signal.ITIMER_REAL, float(seconds))
+
+    def disarm(self) -> None:
+        """Cancel the limit (its timer and handler); `timed_out` stays as it is."""
+        self._deadline = None
+        if self._alarm:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, self._alarm_old)
+            self._alarm = False
+
+    def _alarm_handler(self, signum, frame):
+        self.timed_out = True
+        self._handler(signum, frame)
+
     def check(self):
+        if self._deadline is not None and not self.flag and time.monotonic() >= self._deadline:
+            self.flag = self.timed_out = True      # a thread without SIGALRM: the deadline is checked here
         if self.flag:
             raise KeyboardInterrupt
 
     def __exit__(self, *exc):
+        self.disarm()
         self.restore_stderr()
         for signum, old in (self._saved.pop() if self._saved else {}).items():
             signal.signal(signum, old)

@@ -22,8 +22,8 @@ from gearhbm.study.maps import MapsSection
 from gearhbm.study.model_section import CONVERTED, DIMENSIONLESS, EXPLICIT, GEARS, STIFFNESS_TABLE
 from gearhbm.study.schema import plain
 from gearhbm.study.sections import (BifurcationSection, ContinuationSection, FiguresSection, HbmSection,
-                                    NiSection, StabilitySection, StudySection, SubharmonicsSection,
-                                    VerificationSection)
+                                    NiSection, RunSection, StabilitySection, StudySection,
+                                    SubharmonicsSection, VerificationSection)
 
 # id of a docs block -> the keys its table lists
 TABLES = {
@@ -34,6 +34,7 @@ TABLES = {
     "ni": NiSection.FIELDS, "ni_options": NiSection.OPTIONS, "figures": FiguresSection.FIELDS,
     "verification": VerificationSection.FIELDS, "subharmonics": SubharmonicsSection.FIELDS,
     "cases": CASE_FIELDS, "grid": GRID_FIELDS, "maps": MapsSection.FIELDS, "bifurcation": BifurcationSection.FIELDS,
+    "run": RunSection.FIELDS,
     "design": opt.DESIGN, "design_variable": opt.VARIABLE, "objective": opt.OBJECTIVE, "nlp": opt.NLP,
     "optimization_grid": opt.GRID,
 }
@@ -158,6 +159,7 @@ def json_schema() -> dict:
         "subharmonics": table_schema(SubharmonicsSection.FIELDS, "period-2 (4, ...) branches"),
         "bifurcation": table_schema(BifurcationSection.FIELDS, "a Poincare-section sweep in Lambda by NI"),
         "maps": table_schema(MapsSection.FIELDS, "design maps of a multi-case study"),
+        "run": table_schema(RunSection.FIELDS, "how a run is carried out (the wall-time limit; not part of any hash)"),
         "cases": {"type": "array", "description": "the cases of a multi-case study, each a patch of the base",
                   "items": {"type": "object", "additionalProperties": False,
                             "properties": {**{k.name: key_schema(k) for k in CASE_FIELDS},

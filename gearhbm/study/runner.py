@@ -26,6 +26,8 @@ from gearhbm.study.lock import StudyLock, check_folder
 from gearhbm.study.manifest import (MANIFEST, OK, ManifestWriter, StudyError, digests, environment, finished_inputs,
                                     is_fresh, literal, now, read_manifest, retire, stored_stages)
 from gearhbm.study.optimization_schema import is_optimization_study
+from gearhbm.study.schema import check_value
+from gearhbm.study.sections import RunSection
 from gearhbm.study.optimizer import load_optimization_config
 from gearhbm.study.stages.base import Context, describe_info
 from gearhbm.study.stages.optimize import legacy_stages
@@ -67,7 +69,7 @@ def planned_stages(cfg, only: str | None = None) -> list[str]:
 
 def run_study(directory, only: str | None = None, force: bool = False, progress: bool = True,
               on_failure: str = "record", figures: bool = True, jobs: int = 1, executor=None,
-              values: dict | None = None) -> dict:
+              values: dict | None = None, max_wall_time: float | None = None) -> dict:
     """Run the study in `directory` (which holds study.toml) and return its manifest.
 
     Parameters
@@ -92,6 +94,10 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
         Runs the tasks instead of local processes; `jobs` is then ignored.
     values : dict, optional
         Filled with each computed stage's result in memory (Branch, SweepResult, tables).
+    max_wall_time : float, optional
+        Seconds after which the run stops cleanly, as after Ctrl-C but recorded as ``time_limit``
+        (run and stopped stage) and returned, not raised; overrides ``[run] max_wall_time``.
+        Finished stages, cases and points are kept, and a rerun resumes.
 
     Raises
     ------
@@ -104,6 +110,10 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
     """
     check_on_failure(on_failure)
     cfg = load_config(directory)
+    if max_wall_time is not None:
+        max_wall_time = check_value("run", RunSection.FIELDS[0], max_wall_time, {})
+    elif getattr(cfg, "run", None) is not None:
+        max_wall_time = cfg.run.max_wall_time
     if only == "ni" and getattr(cfg, "ni", "") is None:
         raise ConfigError("ni", None, "an [ni] section in study.toml (--only ni needs NI sweeps)")
     stages_planned = plan(cfg, only, draw=figures)
@@ -112,10 +122,12 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
     check_folder(directory, MANIFEST, folders={pat.split("/")[0] for st in configured(cfg)
                                                for pat in (st.outputs(cfg) or ()) if "/" in pat})
     with StudyLock(directory):          # one run at a time per folder
-        return _run_locked(cfg, directory, stages_planned, only, force, progress, on_failure, jobs, executor, values)
+        return _run_locked(cfg, directory, stages_planned, only, force, progress, on_failure, jobs, executor, values,
+                           max_wall_time)
 
 
-def _run_locked(cfg, directory, stages_planned, only, force, progress, on_failure, jobs, executor, values) -> dict:
+def _run_locked(cfg, directory, stages_planned, only, force, progress, on_failure, jobs, executor, values,
+                max_wall_time) -> dict:
     old = read_manifest(directory)
     old_stages = stored_stages(old) or legacy_stages(old, cfg)
     known = configured(cfg)
@@ -143,6 +155,7 @@ def _run_locked(cfg, directory, stages_planned, only, force, progress, on_failur
     ex = (make_executor(jobs) if own else executor)
     try:
         with INTERRUPTS:
+            INTERRUPTS.arm(max_wall_time)
             for stage in stages_planned:
                 if any(not _finished(stages, n) for n in stage.needs if _declared(n, known)):
                     log(f"{stage.name}: not run (needs {', '.join(stage.needs)} finished)", progress)
@@ -154,13 +167,17 @@ def _run_locked(cfg, directory, stages_planned, only, force, progress, on_failur
                     writer.save()
                 else:
                     failed += _run_stage(stage, ctx, old_stages, writer, force)
+            INTERRUPTS.disarm()
     except KeyboardInterrupt:
+        INTERRUPTS.disarm()
         INTERRUPTS.restore_stderr()
         for stage in stages_planned:
             if stage.on_task is not None and stage.run is None:
                 stage.on_task(ctx, None)        # tasks recorded after Ctrl-C are in the table too
-        writer.finish(Status.INTERRUPTED, time.perf_counter() - t_run)
-        raise
+        if not INTERRUPTS.timed_out:
+            writer.finish(Status.INTERRUPTED, time.perf_counter() - t_run)
+            raise
+        return _finish_time_limit(writer, stages, old_stages, max_wall_time, time.perf_counter() - t_run, progress)
     finally:
         if own and ex is not None:
             ex.shutdown()
@@ -170,6 +187,17 @@ def _run_locked(cfg, directory, stages_planned, only, force, progress, on_failur
     if failed and on_failure == "raise":
         raise StudyError(f"stage(s) {', '.join(failed)} failed (see {directory / MANIFEST})", manifest)
     return manifest
+
+
+def _finish_time_limit(writer, stages, old_stages, limit, wall_time_s, progress) -> dict:
+    """The stages this run stopped (marked interrupted on the way out) become ``time_limit``."""
+    message = f"stopped at the time limit of {limit:g} s (max_wall_time); finished work kept, a rerun resumes"
+    for name, entry in stages.items():
+        if entry is not old_stages.get(name) and entry.get("status") in ("interrupted", "running"):
+            entry.update(status=Status.TIME_LIMIT, error=message)
+    writer.data["message"] = message
+    log(message, progress)
+    return writer.finish(Status.TIME_LIMIT, wall_time_s)
 
 
 def _declared(name: str, known) -> bool:

@@ -345,6 +345,21 @@ class VerificationSection:
         return keys_to_dict(self.FIELDS, self)
 
 
+@section("run", (
+    Key("max_wall_time", "number", None, "seconds after which the run stops cleanly (finished points, cases and "
+        "stages kept; status `time_limit`, exit code 4); a rerun resumes. Not part of any hash",
+        gt=0, le=1e7, default_doc="no limit"),))
+class RunSection:
+    """[run]: how a run is carried out, not what it computes (no hash covers it)."""
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "RunSection":
+        return cls(**parse_keys("run", cls.FIELDS, v.table("run", d)))
+
+    def to_dict(self) -> dict:
+        return keys_to_dict(self.FIELDS, self)
+
+
 def even_time_points(name, value, values):
     q = v.integer(name, value, ge=2 * values["harmonics"] + 1)
     if q % 2:
