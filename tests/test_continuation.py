@@ -288,3 +288,22 @@ def test_ctrl_c_keeps_the_points_with_their_stability():
     pd = [s for s in br.special_points if s.kind == "period_doubling"]
     assert len(pd) == 1 and not pd[0].located                               # 1.736, bracketed only
     assert abs(pd[0].param - 1.736) < 0.05
+
+
+def test_ctrl_c_in_the_stability_pass_keeps_every_traced_point(monkeypatch):
+    """A stop (Ctrl-C, SIGTERM, a time limit) after the last step, while the batched Floquet pass
+    runs, still returns the whole traced branch (without multipliers), not nothing."""
+    from gearhbm.numerics.continuation import ContinuationInterrupted
+    from gearhbm.numerics.floquet import Floquet, FloquetOptions
+    hb = HarmonicBalance(GearTrainModel(gearhbm.load_parameter_set(NAME)), harmonics=3, time_points=128)
+    plain = continuation(hb, "Lambda", 1.0, 1.6)
+
+    def stopped(self, *args, **kwargs):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(Floquet, "analyse_batch", stopped)
+    with pytest.raises(ContinuationInterrupted) as info:
+        continuation(hb, "Lambda", 1.0, 1.6, stability=FloquetOptions())
+    br = info.value.branch
+    assert br.status == "interrupted" and "stability" in br.message
+    assert br.multipliers is None
+    np.testing.assert_array_equal(br.param, plain.param)                   # every traced point kept

@@ -240,7 +240,11 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
         special += rows.finish(correct, replace(opts, locate=False))   # stop soon: bracket only
         br = rows.branch(parameter, special, Status.INTERRUPTED, "interrupted by the user", t0)
         raise ContinuationInterrupted(br) from None
-    special += rows.finish(correct, opts)
+    try:
+        special += rows.finish(correct, opts)
+    except KeyboardInterrupt:      # stopped in the stability pass: the traced points are finished work
+        br = rows.branch(parameter, special, Status.INTERRUPTED, "interrupted while computing stability", t0)
+        raise ContinuationInterrupted(br) from None
     branch = rows.branch(parameter, special, status, message, t0)
     check_spacing(branch, first=0 if tangent is None else 1)
     return branch
