@@ -1,4 +1,8 @@
-"""TOML pieces shared by the study tests (one place for the small model they all run)."""
+"""TOML pieces shared by the study tests (one place for the small model they all run), and two
+helpers: write a study folder, read its manifest's stages."""
+import json
+from pathlib import Path
+
 
 # The single gear pair with parametric stiffness: p'' + 0.1 p' + (1 + 0.2 cos(Lambda t)) g(p) = 0.1.
 GEAR_PAIR_MODEL = """[model]
@@ -37,3 +41,15 @@ ds_max = 0.1
 steps = 64
 jit = false
 """
+
+
+def write(d: Path, text: str) -> Path:
+    """A study folder `d` holding `text` as its study.toml."""
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "study.toml").write_text(text)
+    return d
+
+
+def stages(d: Path) -> dict:
+    """The stage records of the folder's manifest.json."""
+    return json.loads((d / "manifest.json").read_text())["stages"]

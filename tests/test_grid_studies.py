@@ -2,7 +2,6 @@
 same study on a Dask LocalCluster (loopback only) giving the same bytes as the local run."""
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +14,7 @@ from gearhbm.errors import ConfigError
 from gearhbm.io import read_csv
 from gearhbm.study.runner import run_study
 from gearhbm.results.summary import branch_summary, stable_count, unstable_bands
-from study_snippets import GEAR_PAIR_MODEL, coarse_numerics
+from study_snippets import GEAR_PAIR_MODEL, coarse_numerics, write, stages
 
 # One mesh, coarse: each case runs in a fraction of a second.
 BASE = """
@@ -39,16 +38,6 @@ y = "model.set.kappa"
 chart = "model.set.kappa"
 design = { "model.set.kappa" = 0.2 }
 """
-
-
-def write(d: Path, text: str) -> Path:
-    d.mkdir(parents=True, exist_ok=True)
-    (d / "study.toml").write_text(text)
-    return d
-
-
-def stages(d: Path) -> dict:
-    return json.loads((d / "manifest.json").read_text())["stages"]
 
 
 # --- axes ----------------------------------------------------------------------------------------

@@ -18,7 +18,7 @@ import pytest
 from gearhbm.study.config import loads_study
 from gearhbm.study.lock import LOCK, StudyLockedError
 from gearhbm.study.runner import run_study
-from study_snippets import GEAR_PAIR_MODEL, coarse_numerics
+from study_snippets import GEAR_PAIR_MODEL, coarse_numerics, write, stages
 
 GRID = """
 [study]
@@ -47,16 +47,6 @@ dpi = 40
 model.set.kappa = { start = 0.1, stop = 0.3, num = 4 }
 model.backlash = [[0.5], [1.0]]
 """
-
-
-def write(d: Path, text: str) -> Path:
-    d.mkdir(parents=True, exist_ok=True)
-    (d / "study.toml").write_text(text)
-    return d
-
-
-def stages(d: Path) -> dict:
-    return json.loads((d / "manifest.json").read_text())["stages"]
 
 
 def result_files(d: Path) -> dict:
