@@ -6,16 +6,24 @@ A module that keeps built functions registers its cache here at import
 """
 from __future__ import annotations
 
-from collections.abc import MutableMapping
+from collections.abc import Callable, MutableMapping
 
 _REGISTRY: dict[str, MutableMapping] = {}
+_ON_CLEAR: dict[str, Callable[[], None]] = {}
 
 
-def register(name: str, cache: MutableMapping) -> MutableMapping:
-    """Register ``cache`` under ``name`` and return it (one name, one cache)."""
+def register(name: str, cache: MutableMapping, on_clear: Callable[[], None] | None = None) -> MutableMapping:
+    """Register ``cache`` under ``name`` and return it (one name, one cache).
+
+    on_clear : called before the cache is emptied, for state kept beside it (e.g. the Floquet
+        kernels record their interpreted time and build times), so clearing through the
+        registry and through a module's own ``clear_cache`` is the same thing.
+    """
     if name in _REGISTRY and _REGISTRY[name] is not cache:
         raise ValueError(f"a cache named {name!r} is registered already")
     _REGISTRY[name] = cache
+    if on_clear is not None:
+        _ON_CLEAR[name] = on_clear
     return cache
 
 
@@ -23,6 +31,8 @@ def clear(name: str | None = None) -> None:
     """Empty every registered cache, or the one called ``name``."""
     for key, cache in _REGISTRY.items():
         if name is None or key == name:
+            if key in _ON_CLEAR:
+                _ON_CLEAR[key]()
             cache.clear()
 
 

@@ -22,9 +22,9 @@ R = 2
 
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
+    caches.clear("floquet")        # earlier kernels record their usage where they came from, not here
     monkeypatch.setenv(compiled.CACHE_DIR_ENV, str(tmp_path / "cache"))
     monkeypatch.delenv(compiled.CACHE_SWITCH_ENV, raising=False)
-    caches.clear("floquet")
     yield tmp_path / "cache"
     caches.clear("floquet")
 
@@ -178,3 +178,12 @@ def test_interpreted_time_is_summed_over_processes(cache, monkeypatch):
     assert k2.compiled is None and k2.spent >= 0.6 * monodromy.expected_compile_seconds()
     k2.charge(0.6 * monodromy.expected_compile_seconds())     # a second "process" pays the rest
     assert k2.compiled is not None
+
+
+def test_clearing_through_the_registry_is_the_module_clear():
+    """caches.clear("floquet") does what monodromy.clear_cache does: build times go with the functions."""
+    from gearhbm import caches
+    from gearhbm.numerics import monodromy
+    monodromy.BUILD_SECONDS["probe"] = 1.0
+    caches.clear("floquet")
+    assert "probe" not in monodromy.BUILD_SECONDS and caches.sizes()["floquet"] == 0

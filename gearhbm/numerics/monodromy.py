@@ -331,7 +331,7 @@ class Kernel:
 
 # Shared across model instances: the functions depend only on the shape, R, m and the options
 # that change the numbers (not unstable_tol / liouville_tol, which only judge them).
-_CACHE: dict = caches.register("floquet", {})
+_CACHE: dict = {}
 BUILD_SECONDS: dict = {}       # build (incl. JIT compile) time per cache key, for reports
 
 
@@ -372,8 +372,15 @@ def _save_usage() -> None:
             k.save_usage()
 
 
+def _before_clear() -> None:
+    """What goes with the built functions: record the kernels' interpreted time, drop build times."""
+    _save_usage()
+    BUILD_SECONDS.clear()
+
+
+caches.register("floquet", _CACHE, on_clear=_before_clear)
+
+
 def clear_cache() -> None:
     """Forget every built function in this process (the persistent cache stays)."""
-    _save_usage()
-    _CACHE.clear()
-    BUILD_SECONDS.clear()
+    caches.clear("floquet")
