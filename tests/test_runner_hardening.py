@@ -2,6 +2,7 @@
 the same folder, outputs deleted behind the manifest's back."""
 from __future__ import annotations
 
+import hashlib
 import json
 import multiprocessing
 import os
@@ -198,7 +199,7 @@ def test_sigterm_stops_a_grid_and_its_workers_and_keeps_finished_cases(tmp_path)
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=60)
     st = stages(d)
-    assert proc.returncode == 143, (err, {k: v["status"] for k, v in st.items()})
+    assert proc.returncode == 143, (err[-3000:], {k: v["status"] for k, v in st.items()})
     assert "Traceback" not in err and "cvodes" not in err.lower()
     assert json.loads((d / "manifest.json").read_text())["status"] == "interrupted"
     assert any(v["status"] == "completed" for k, v in st.items() if k.startswith("case:"))
@@ -425,3 +426,31 @@ def test_no_solver_error_text_when_stopped_inside_cvodes(tmp_path):
     for text in ("rhs failed", "unrecoverable", "KeyboardInterrupt", "Traceback"):
         assert text not in err, err
     assert err.rstrip().splitlines()[-1].startswith("gearhbm: error: terminated")
+
+
+# --- an interrupt in the middle of writing a finished task's files --------------------------------------
+def _two_file_task(tag):
+    files = {"results/t/a.csv": b"a," + tag.encode(), "results/t/b.csv": b"b," + tag.encode()}
+    return {"status": "completed", "info": {}, "wall_time_s": 0.0, "files": files,
+            "outputs": {rel: hashlib.sha256(data).hexdigest() for rel, data in files.items()}}
+
+
+def test_an_interrupt_between_a_tasks_files_still_writes_them_all(tmp_path, monkeypatch):
+    """Ctrl-C after the first of a finished task's files: the harvest writes every file before the
+    task is recorded completed (it once recorded it with its files gone: summary.csv crashed)."""
+    from gearhbm.study import executors
+    real, calls = executors.atomic_write_bytes, []
+
+    def interrupted_once(path, data):
+        calls.append(path)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        real(path, data)
+    monkeypatch.setattr(executors, "atomic_write_bytes", interrupted_once)
+    stages: dict = {}
+    task = executors.Task("case:t", "h", _two_file_task, ("x",), outputs=("results/t/*",))
+    with pytest.raises(KeyboardInterrupt):
+        executors.run_tasks([task], tmp_path, stages, {}, lambda: None, executors.SerialExecutor(), progress=False)
+    assert stages["case:t"]["status"] == "completed"
+    assert (tmp_path / "results/t/a.csv").read_bytes() == b"a,x"
+    assert (tmp_path / "results/t/b.csv").read_bytes() == b"b,x"

@@ -263,8 +263,12 @@ def make_executor(jobs: int = 1, scheduler: str | None = None) -> Executor:
 
 
 def store_files(directory: Path, rec: dict) -> None:
-    """Write the files a worker sent back, each atomically, checking them against their digests."""
-    for rel, data in (rec.pop("files", None) or {}).items():
+    """Write the files a worker sent back, each atomically, checking them against their digests.
+
+    The record keeps its files until its manifest entry is written (:func:`_record`): a Ctrl-C in
+    the middle of the writes leaves the task running, and the harvest after it writes them all again.
+    """
+    for rel, data in (rec.get("files") or {}).items():
         if hashlib.sha256(data).hexdigest() != rec["outputs"].get(rel):
             raise RuntimeError(f"{rel}: the contents do not match the digest the worker recorded")
         target = inside(directory, rel)
@@ -409,6 +413,7 @@ def _record(fut, t, directory, stages, failed, counter, progress) -> None:
         return
     entry.update(status=rec["status"], info=rec["info"], outputs=rec["outputs"],
                  wall_time_s=rec["wall_time_s"], computed_wall_time_s=rec["wall_time_s"])
+    rec.pop("files", None)          # written and recorded: the bytes need not stay in memory
     if rec.get("worker"):
         entry["worker"] = rec["worker"]
     if rec["status"] != "completed":
