@@ -173,7 +173,10 @@ def _run_locked(cfg, directory, stages_planned, only, force, progress, on_failur
         INTERRUPTS.restore_stderr()
         for stage in stages_planned:
             if stage.on_task is not None and stage.run is None:
-                stage.on_task(ctx, None)        # tasks recorded after Ctrl-C are in the table too
+                try:
+                    stage.on_task(ctx, None)    # tasks recorded after Ctrl-C are in the table too
+                except Exception as err:        # the interrupt stays what the run reports
+                    log(f"{stage.name}: not rewritten after the interrupt ({type(err).__name__}: {err})", progress)
         if not INTERRUPTS.timed_out:
             writer.finish(Status.INTERRUPTED, time.perf_counter() - t_run)
             raise
