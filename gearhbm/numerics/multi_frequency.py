@@ -1,0 +1,295 @@
+"""Multi-frequency harmonic balance: quasi-periodic responses of a train whose meshes run at
+incommensurate (or large-denominator) frequency ratios.
+
+The model is the one of :mod:`gearhbm.model.params`, ``z'' + C z' + W diag(kappa(t)) g(z) = f(t)``,
+with mesh l stiffness on its own frequency n_l Lambda. Every distinct mesh frequency is a base
+frequency: theta_j = r_j Lambda t (r_1 = 1, the frequency of mesh 1). The response is expanded on
+the :class:`~gearhbm.numerics.torus_basis.TorusBasis` of those bases and balanced by AFT on the torus
+grid: samples z = E X, force kappa g(z) on the grid (exact dead zone, each mesh's kappa a function
+of its own base angle), projection G = A (kappa g). Per coordinate i and vector k, with
+omega_k = Lambda k . r,
+
+    -omega_k^2 X_k + omega_k C D X_k + (W G)_k - F_k = 0,
+
+each row scaled by 1 / (1 + omega_k^2) as in period-one HB. No phase condition: the system is
+forced, so the phase of every base is fixed by the excitation. The Jacobian is exact: through the
+constant maps E and A, d(A[kappa g(E x_j)])/dx_j = A diag(kappa_j g'_j) E.
+
+With d = 1 (all meshes at the same frequency) this is period-one HB with R harmonics.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from gearhbm.errors import ArgumentError, ConvergenceError
+from gearhbm.model.clearance import dead_zone
+from gearhbm.numerics.torus_basis import TorusBasis
+
+# Two base frequencies closer than this (in units of Lambda) are one base.
+SAME_RATE = 1e-12
+# A vector k of the basis whose frequency k . r is below this is a zero frequency: the bases are
+# commensurate within the truncation and period-one HB on their common fundamental is the method.
+COMMENSURATE = 1e-6
+
+
+@dataclass(frozen=True)
+class TorusExcitation:
+    """Which base each mesh runs on, and the numbers of the model as the residual uses them."""
+
+    rates: tuple               # r_j, base j frequency / Lambda (r_1 = 1)
+    base_of: tuple             # per coordinate: its base index, or None for a linear element
+    phases: tuple              # Gamma_l per coordinate (radians of its own cycle)
+    W: np.ndarray
+    C: np.ndarray
+    f: np.ndarray
+    b: np.ndarray
+    stiffness_harmonics: np.ndarray    # (L, K, 2)
+    force_harmonics: np.ndarray        # (L, J, 2) harmonics of Lambda (base 1)
+
+    @property
+    def n_coordinates(self) -> int:
+        return len(self.base_of)
+
+
+def _model_rates(params) -> tuple:
+    ratios = getattr(params, "mesh_ratios", None)
+    if ratios is not None:
+        return tuple(float(r) for r in ratios)
+    if params.n_mesh == 1:
+        return (1.0,)
+    return (1.0, float(params.mesh_ratio))
+
+
+def _model_phases(params) -> tuple:
+    phases = getattr(params, "mesh_phases", None)
+    if phases is not None:
+        return tuple(float(p) for p in phases)
+    return (0.0,) * params.n_mesh if params.n_mesh == 1 else (0.0, float(params.mesh_phase))
+
+
+def _model_linear(params) -> tuple:
+    kinds = getattr(params, "elements", None)
+    return tuple(k == "shaft" for k in kinds) if kinds is not None else (False,) * params.n_mesh
+
+
+def torus_excitation(params, ratios=None) -> TorusExcitation:
+    """The bases of `params` (a ModelParams): one per distinct mesh frequency.
+
+    ratios : optional mesh frequency ratios n_l (floats, n_1 = 1) replacing the model's rational
+        ones, e.g. ``[1, 2 ** 0.5]`` for an irrational ratio.
+    """
+    L = params.n_mesh
+    rates_l = _model_rates(params) if ratios is None else tuple(float(r) for r in ratios)
+    if len(rates_l) != L or not all(np.isfinite(r) and r > 0 for r in rates_l):
+        raise ArgumentError("ratios", ratios, f"{L} positive numbers (one per coordinate)")
+    if abs(rates_l[0] - 1.0) > SAME_RATE:
+        raise ArgumentError("ratios", ratios, "n_1 = 1 (mesh 1 defines Lambda)")
+    linear = _model_linear(params)
+    rates, base_of = [1.0], []
+    for r, lin in zip(rates_l, linear):
+        if lin:
+            base_of.append(None)
+            continue
+        hit = [j for j, s in enumerate(rates) if abs(s - r) <= SAME_RATE * max(1.0, r)]
+        if not hit:
+            rates.append(r)
+            hit = [len(rates) - 1]
+        base_of.append(hit[0])
+    return TorusExcitation(tuple(rates), tuple(base_of), _model_phases(params),
+                           np.asarray(params.stiffness, float), np.asarray(params.damping, float),
+                           np.asarray(params.force, float), np.asarray(params.backlash, float),
+                           np.asarray(params.mesh_stiffness, float), np.asarray(params.force_harmonics, float))
+
+
+@dataclass
+class TorusSolution:
+    """One multi-frequency HB point: coefficients (L, n_coefficients) on `basis`."""
+
+    Lambda: float
+    x: np.ndarray
+    basis: TorusBasis
+    rates: tuple
+    residual_norm: float
+    nit: int
+    meta: dict = field(default_factory=dict)
+
+    def coefficients(self) -> np.ndarray:
+        return self.x.reshape(-1, self.basis.n_coefficients)
+
+    def mean(self) -> np.ndarray:
+        return self.coefficients()[:, 0]
+
+    def spectrum(self) -> tuple:
+        """(frequencies omega_k / Lambda, amplitudes (L, H)) at the combination frequencies k . r."""
+        return self.basis.frequencies(self.rates), self.basis.amplitudes(self.coefficients())
+
+    def mesh_order_rms(self, base: int, n_harmonics: int = 3) -> np.ndarray:
+        """The paper's rms at the orders of base `base`: sqrt(sum_{h<=N} A(h e_base)^2) per coordinate."""
+        amps = self.basis.amplitudes(self.coefficients())
+        e = np.zeros(self.basis.d, dtype=int)
+        total = np.zeros(amps.shape[0])
+        for h in range(1, n_harmonics + 1):
+            e[:] = 0
+            e[base] = h
+            try:
+                total += amps[:, self.basis.index_of(e)] ** 2
+            except KeyError:
+                break
+        return np.sqrt(total)
+
+    def true_rms(self) -> np.ndarray:
+        """sqrt(sum_k A_k^2 / 2) over every vector k: the rms of the fluctuation."""
+        amps = self.basis.amplitudes(self.coefficients())
+        return np.sqrt(0.5 * np.sum(amps**2, axis=1))
+
+    def samples(self, t: np.ndarray) -> np.ndarray:
+        """z(t) (L x len(t)) at times t (in units of 1 / omega_c)."""
+        th = np.outer(np.asarray(t, float) * self.Lambda, self.rates)
+        return self.coefficients() @ self.basis.synthesis_matrix(th).T
+
+
+class MultiFrequencyHB:
+    """Residual, exact Jacobian and Newton solve of multi-frequency HB for one model.
+
+    Parameters
+    ----------
+    params : ModelParams (any number of coordinates; see :func:`torus_excitation`).
+    harmonics : R_j per base frequency (one int per distinct mesh frequency).
+    time_points : Q_j per base (>= 2 R_j + 1; generous, 4-8 R_j, against aliasing).
+    truncation : "box" or "diamond".
+    ratios : optional float mesh frequency ratios (irrational allowed).
+    """
+
+    def __init__(self, params, harmonics, time_points, truncation: str = "box", ratios=None):
+        self.params = params
+        self.excitation = ex = torus_excitation(params, ratios)
+        d = len(ex.rates)
+        R = [harmonics] * d if isinstance(harmonics, (int, np.integer)) else list(harmonics)
+        Q = [time_points] * d if isinstance(time_points, (int, np.integer)) else list(time_points)
+        if len(R) != d:
+            raise ArgumentError("harmonics", harmonics, f"{d} integers: the train has {d} distinct mesh "
+                                f"frequencies (ratios {', '.join(f'{r:g}' for r in ex.rates)})")
+        self.basis = TorusBasis(R, Q, truncation)
+        small = self.basis.smallest_frequency(ex.rates)
+        if small < COMMENSURATE:
+            raise ArgumentError("harmonics", harmonics, "a basis with no zero frequency: the mesh frequencies "
+                                f"{ex.rates} are commensurate within it (min |k . r| = {small:.2g}); use "
+                                "period-one HB on their common fundamental")
+        for j in range(ex.force_harmonics.shape[1]):
+            if j + 1 > self.basis.R[0]:
+                raise ArgumentError("harmonics", harmonics, f"R_1 >= {ex.force_harmonics.shape[1]} to carry the "
+                                    "force harmonics (orders of Lambda)")
+        self.L = ex.n_coordinates
+        self.nc = self.basis.n_coefficients
+        self.n = self.L * self.nc
+        self._functions = self._build()
+
+    # --- construction ---------------------------------------------------------------------------
+    def _stiffness_samples(self, angles) -> np.ndarray:
+        """kappa_l on the grid (N x L): each mesh on its own base angle, shifted by Gamma_l."""
+        ex = self.excitation
+        K = np.ones((angles.shape[0], self.L))
+        for l, j in enumerate(ex.base_of):
+            if j is None:
+                continue
+            th = angles[:, j] + ex.phases[l]
+            for h, (a, b) in enumerate(ex.stiffness_harmonics[l], start=1):
+                K[:, l] += a * np.cos(h * th) + b * np.sin(h * th)
+        return K
+
+    def force_coefficients(self) -> np.ndarray:
+        """F (nc x L): mean force and its harmonics of Lambda (orders h e_1)."""
+        ex, basis = self.excitation, self.basis
+        F = np.zeros((self.nc, self.L))
+        F[0] = ex.f
+        e = np.zeros(basis.d, dtype=int)
+        for l in range(self.L):
+            for h, (c, s) in enumerate(ex.force_harmonics[l], start=1):
+                e[:] = 0
+                e[0] = h
+                i = basis.index_of(e)
+                F[1 + 2 * i, l] += c
+                F[2 + 2 * i, l] += s
+        return F
+
+    def _build(self):
+        ex, basis, L, nc = self.excitation, self.basis, self.L, self.nc
+        E_np, A_np = basis.synthesis_matrix(), basis.analysis_matrix()
+        E, A = ca.DM(E_np), ca.DM(A_np)
+        D_np = basis.derivative_matrix(ex.rates)
+        D, D2 = ca.DM(D_np), ca.DM(D_np @ D_np)
+        w = basis.coefficient_frequencies(ex.rates)
+        kap = ca.DM(self._stiffness_samples(basis.angles()))
+        W, C, F = ca.DM(ex.W), ca.DM(ex.C), ca.DM(self.force_coefficients())
+        linear = [j is None for j in ex.base_of]
+        x = ca.MX.sym("x", self.n)
+        lam = ca.MX.sym("Lambda")
+        X = ca.reshape(x, nc, L)
+        Z = ca.mtimes(E, X)                                                  # N x L samples
+        cols, slopes = [], []
+        for l in range(L):
+            z = Z[:, l]
+            if linear[l]:
+                cols.append(z)
+                slopes.append(ca.DM.ones(basis.n_points, 1))
+            else:
+                cols.append(dead_zone(z, float(ex.b[l])))
+                slopes.append((z > float(ex.b[l])) + (z < -float(ex.b[l])))
+        g, slope = ca.horzcat(*cols), ca.horzcat(*slopes)
+        G = ca.mtimes(A, kap * g)                                            # nc x L
+        DX, D2X = ca.mtimes(D, X), ca.mtimes(D2, X)
+        U = lam**2 * D2X + lam * ca.mtimes(DX, C.T) + ca.mtimes(G, W.T) - F
+        s = 1.0 / (1.0 + (ca.DM(w) * lam) ** 2)
+        res = ca.vec(U * ca.repmat(s, 1, L))
+        ds = -2 * ca.DM(w**2) * lam * s**2
+        dres_dlam = ca.vec((2 * lam * D2X + ca.mtimes(DX, C.T)) * ca.repmat(s, 1, L) + U * ca.repmat(ds, 1, L))
+        blocks = [ca.mtimes(A, ca.mtimes(ca.diag(kap[:, l] * slope[:, l]), E)) for l in range(L)]
+        M = ca.horzcat(*blocks)
+        Jx = (ca.kron(ca.DM.eye(L), lam**2 * D2) + ca.kron(C, lam * D)
+              + ca.kron(W, ca.DM.ones(nc, nc)) * ca.repmat(M, L, 1))
+        Jx = Jx * ca.repmat(ca.repmat(s, L, 1), 1, self.n)
+        return (ca.Function("mf_residual", [x, lam], [res]),
+                ca.Function("mf_jacobian", [x, lam], [res, Jx, dres_dlam]))
+
+    # --- evaluation -----------------------------------------------------------------------------
+    def residual(self, x, Lambda: float) -> np.ndarray:
+        return np.asarray(self._functions[0](x, Lambda)).ravel()
+
+    def jacobian(self, x, Lambda: float):
+        """(residual, d r/d x, d r/d Lambda), exact."""
+        r, J, dl = self._functions[1](x, Lambda)
+        return np.asarray(r).ravel(), np.asarray(J), np.asarray(dl).ravel()
+
+    def static_guess(self) -> np.ndarray:
+        """The loaded static deflection as the mean, no fluctuation (all flanks in contact)."""
+        ex = self.excitation
+        g = np.linalg.solve(ex.W, ex.f)
+        z = g + np.array([0.0 if j is None else np.sign(gi) * bi for gi, bi, j in zip(g, ex.b, ex.base_of)])
+        x = np.zeros((self.L, self.nc))
+        x[:, 0] = z
+        return x.ravel()
+
+    def solve(self, Lambda: float, x0=None, tol: float = 1e-10, max_iter: int = 50) -> TorusSolution:
+        """Newton with step halving on the residual norm; raises ConvergenceError when it fails."""
+        x = self.static_guess() if x0 is None else np.array(x0, dtype=float)
+        r, J, _ = self.jacobian(x, Lambda)
+        nr = float(np.linalg.norm(r))
+        for it in range(1, max_iter + 1):
+            if nr <= tol:
+                return TorusSolution(float(Lambda), x, self.basis, self.excitation.rates, nr, it - 1)
+            dx = np.linalg.solve(J, -r)
+            t = 1.0
+            while t > 1e-4:
+                x_new = x + t * dx
+                r_new, J_new, _ = self.jacobian(x_new, Lambda)
+                if np.linalg.norm(r_new) < (1 - 0.25 * t) * nr or np.linalg.norm(r_new) <= tol:
+                    break
+                t *= 0.5
+            x, r, J, nr = x_new, r_new, J_new, float(np.linalg.norm(r_new))
+        if nr <= tol:
+            return TorusSolution(float(Lambda), x, self.basis, self.excitation.rates, nr, max_iter)
+        raise ConvergenceError(f"multi-frequency HB did not converge at Lambda = {Lambda:g} "
+                               f"(residual {nr:.2e} after {max_iter} iterations)")
