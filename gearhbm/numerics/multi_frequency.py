@@ -33,6 +33,7 @@ SAME_RATE = 1e-12
 # A vector k of the basis whose frequency k . r is below this is a zero frequency: the bases are
 # commensurate within the truncation and period-one HB on their common fundamental is the method.
 COMMENSURATE = 1e-6
+SAMPLE_BLOCK = 4096
 
 
 @dataclass(frozen=True)
@@ -147,8 +148,13 @@ class TorusSolution:
 
     def samples(self, t: np.ndarray) -> np.ndarray:
         """z(t) (L x len(t)) at times t (in units of 1 / omega_c)."""
-        th = np.outer(np.asarray(t, float) * self.Lambda, self.rates)
-        return self.coefficients() @ self.basis.synthesis_matrix(th).T
+        t = np.atleast_1d(np.asarray(t, float))
+        c = self.coefficients()
+        out = np.empty((c.shape[0], t.size))
+        for i in range(0, t.size, SAMPLE_BLOCK):       # blocks: a long record never needs a huge E
+            th = np.outer(t[i:i + SAMPLE_BLOCK] * self.Lambda, self.rates)
+            out[:, i:i + SAMPLE_BLOCK] = c @ self.basis.synthesis_matrix(th).T
+        return out
 
 
 class MultiFrequencyHB:
@@ -246,7 +252,12 @@ class MultiFrequencyHB:
         res = ca.vec(U * ca.repmat(s, 1, L))
         ds = -2 * ca.DM(w**2) * lam * s**2
         dres_dlam = ca.vec((2 * lam * D2X + ca.mtimes(DX, C.T)) * ca.repmat(s, 1, L) + U * ca.repmat(ds, 1, L))
-        blocks = [ca.mtimes(A, ca.mtimes(ca.diag(kap[:, l] * slope[:, l]), E)) for l in range(L)]
+        # Exact Jacobian blocks A diag(kappa_l g'_l) E from the grid sums of the slope against the
+        # sum/difference frequencies (TorusBasis.product_operator): sparse, no N-point triple product.
+        Phi, (t_rows, t_cols, t_vals, t_nr, t_nc) = basis.product_operator()
+        T = ca.DM(ca.Sparsity.triplet(t_nr, t_nc, t_rows.tolist(), t_cols.tolist()), t_vals)
+        wc = ca.mtimes(ca.DM(Phi), kap * slope)                               # n_m x L
+        blocks = [ca.reshape(ca.mtimes(T, wc[:, l]), nc, nc) for l in range(L)]
         M = ca.horzcat(*blocks)
         Jx = (ca.kron(ca.DM.eye(L), lam**2 * D2) + ca.kron(C, lam * D)
               + ca.kron(W, ca.DM.ones(nc, nc)) * ca.repmat(M, L, 1))
