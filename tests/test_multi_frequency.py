@@ -8,11 +8,14 @@ import numpy as np
 import pytest
 
 from gearhbm.errors import ArgumentError
+from gearhbm.model.clearance import dead_zone_np
 from gearhbm.model.equations import GearTrainModel
 from gearhbm.model.parameter_sets import load_parameter_set
 from gearhbm.numerics.hbm import HarmonicBalance
 from gearhbm.numerics.multi_frequency import MultiFrequencyHB, TorusSolution
 from gearhbm.numerics.torus_basis import TorusBasis
+from gearhbm.numerics.torus_continuation import trace
+from gearhbm.numerics.torus_stability import lyapunov_exponents
 
 PAPER = load_parameter_set("al-shyyab-kahraman-2005")
 ROOT2 = 2 ** 0.5
@@ -99,7 +102,7 @@ def test_linear_limit_matches_the_independent_frequency_domain_solution():
     assert np.abs(c[:, 1:]).max() > 1e-3                    # and the response is not trivial
 
 
-def _numpy_rhs(params, rates, Lambda):
+def _numpy_rhs(params, rates, Lambda, eps=0.0):
     W, C, f, b = params.stiffness, params.damping, params.force, params.backlash
     a = params.mesh_stiffness[:, 0, 0]
     gam = np.array([0.0, params.mesh_phase])
@@ -107,7 +110,7 @@ def _numpy_rhs(params, rates, Lambda):
     def rhs(t, y):
         z, v = y[:2], y[2:]
         kap = 1 + a * np.cos(np.asarray(rates) * Lambda * t + gam)
-        g = np.maximum(z - b, 0) + np.minimum(z + b, 0)
+        g = dead_zone_np(z, b, eps)
         return np.concatenate([v, f - C @ v - W @ (kap * g)])
     return rhs
 
@@ -147,3 +150,39 @@ def test_bad_bases_are_refused_before_building():
         MultiFrequencyHB(PAPER, [3, 3], [8, 8], ratios=[1.2, ROOT2])
     with pytest.raises(ArgumentError, match="harmonics"):
         TorusBasis([2.5, 3], [8, 8])
+
+
+# --- stability and continuation of torus points ---------------------------------------------------
+def test_lyapunov_exponents_of_a_time_invariant_train_are_its_eigenvalues():
+    """kappa constant and no separation: the exponents are the real parts of the eigenvalues of
+    the linear train (each twice: complex pairs), and they sum to -trace(C)."""
+    lti = PAPER.replace(mesh_stiffness=[[[0.0, 0.0]], [[0.0, 0.0]]])
+    mf = MultiFrequencyHB(lti, [2, 2], [6, 6], ratios=[1, ROOT2])
+    st = lyapunov_exponents(mf.solve(1.0), mf.excitation, cycles=300)
+    A = np.block([[np.zeros((2, 2)), np.eye(2)], [-lti.stiffness, -lti.damping]])
+    exact = np.sort(np.linalg.eigvals(A).real)[::-1]
+    assert abs(st.largest - exact[0]) < 1e-3 * abs(exact[0])
+    assert st.liouville_error < 1e-6 and st.stable
+
+
+def test_a_torus_branch_passes_its_fold_and_its_middle_is_unstable():
+    """Mode-1 resonance at ratio sqrt(2): the branch climbs to the fold near Lambda = 0.807, turns
+    and comes back on the middle part. Lyapunov: stable before the fold, unstable after it, the
+    Liouville sum within 1e-6; NI started on the middle point leaves it, on the first it stays."""
+    solve_ivp = pytest.importorskip("scipy.integrate").solve_ivp
+    mf = MultiFrequencyHB(PAPER, [4, 4], [12, 12], ratios=[1, ROOT2], smoothing=1e-3)
+    br = trace(mf, 0.76, 0.85, ds=0.02, ds_max=0.04, stability=False)
+    lam = br.Lambda
+    fold = int(np.argmax(lam))
+    assert 0 < fold < len(br) - 3 and lam[-1] < 0.76            # it turned and came back past its start
+    mid = (fold + len(br)) // 2
+    for i, expect in ((0, True), (mid, False)):
+        p = br.point(i)
+        st = lyapunov_exponents(p, mf.excitation, cycles=100)
+        assert st.stable is expect and st.liouville_error < 1e-6
+        y0 = np.concatenate([p.samples([0.0])[:, 0], p.velocities([0.0])[:, 0]])
+        sol = solve_ivp(_numpy_rhs(PAPER, mf.excitation.rates, p.Lambda, eps=1e-3), (0, 400.0), y0,
+                        method="DOP853", rtol=1e-9, atol=1e-11, dense_output=True, max_step=0.2)
+        t = np.arange(250.0, 400.0, 0.05)
+        drift = np.abs(sol.sol(t)[:2] - p.samples(t)).max() / np.abs(p.samples(t) - p.mean()[:, None]).max()
+        assert (drift < 2e-2) == expect, (i, drift)

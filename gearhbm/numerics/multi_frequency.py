@@ -148,8 +148,15 @@ class TorusSolution:
 
     def samples(self, t: np.ndarray) -> np.ndarray:
         """z(t) (L x len(t)) at times t (in units of 1 / omega_c)."""
+        return self._synthesize(self.coefficients(), t)
+
+    def velocities(self, t: np.ndarray) -> np.ndarray:
+        """z'(t) (L x len(t)): d/dt = Lambda D on the coefficients."""
+        D = self.basis.derivative_matrix(self.rates)
+        return self._synthesize(self.Lambda * self.coefficients() @ D.T, t)
+
+    def _synthesize(self, c: np.ndarray, t) -> np.ndarray:
         t = np.atleast_1d(np.asarray(t, float))
-        c = self.coefficients()
         out = np.empty((c.shape[0], t.size))
         for i in range(0, t.size, SAMPLE_BLOCK):       # blocks: a long record never needs a huge E
             th = np.outer(t[i:i + SAMPLE_BLOCK] * self.Lambda, self.rates)
@@ -167,9 +174,15 @@ class MultiFrequencyHB:
     time_points : Q_j per base (>= 2 R_j + 1; generous, 4-8 R_j, against aliasing).
     truncation : "box" or "diamond".
     ratios : optional float mesh frequency ratios (irrational allowed).
+    smoothing : eps of the smoothed dead zone (0: exact). The exact dead zone's kinks can stall the
+        corrector at a fold when R_j is small; a small eps (1e-3 b) removes that at an error <= eps/2.
     """
 
-    def __init__(self, params, harmonics, time_points, truncation: str = "box", ratios=None):
+    def __init__(self, params, harmonics, time_points, truncation: str = "box", ratios=None,
+                 smoothing: float = 0.0):
+        if not (np.isfinite(smoothing) and smoothing >= 0):
+            raise ArgumentError("smoothing", smoothing, "a number >= 0 (0 = exact dead zone)")
+        self.smoothing = float(smoothing)
         self.params = params
         self.excitation = ex = torus_excitation(params, ratios)
         d = len(ex.rates)
@@ -242,8 +255,14 @@ class MultiFrequencyHB:
                 cols.append(z)
                 slopes.append(ca.DM.ones(basis.n_points, 1))
             else:
-                cols.append(dead_zone(z, float(ex.b[l])))
-                slopes.append((z > float(ex.b[l])) + (z < -float(ex.b[l])))
+                bl = float(ex.b[l])
+                if self.smoothing > 0:
+                    e2, lo, hi = self.smoothing**2, z - bl, z + bl
+                    cols.append(dead_zone(z, bl, self.smoothing))
+                    slopes.append(0.5 * (1 + lo / ca.sqrt(lo**2 + e2)) + 0.5 * (1 - hi / ca.sqrt(hi**2 + e2)))
+                else:
+                    cols.append(dead_zone(z, bl))
+                    slopes.append((z > bl) + (z < -bl))
         g, slope = ca.horzcat(*cols), ca.horzcat(*slopes)
         G = ca.mtimes(A, kap * g)                                            # nc x L
         DX, D2X = ca.mtimes(D, X), ca.mtimes(D2, X)

@@ -175,11 +175,9 @@ class TorusBasis:
         ka, kb, ta, tb = ks[a], ks[b], kind[a], kind[b]
         # (vector, kind, sign) of the two terms of each product, before canonicalisation.
         plus, minus = ka + kb, ka - kb
-        cc, ss, cs, sc = (ta == 0) & (tb == 0), (ta == 1) & (tb == 1), (ta == 0) & (tb == 1), (ta == 1) & (tb == 0)
-        terms = []
-        for vec, is_sin, sign in ((minus, cs | sc, np.where(cs, -0.5, 0.5)),
-                                  (plus, cs | sc, np.where(ss, -0.5, 0.5))):
-            terms.append((vec, is_sin, sign))
+        ss, cs, sc = (ta == 1) & (tb == 1), (ta == 0) & (tb == 1), (ta == 1) & (tb == 0)
+        # cc = (c- + c+)/2, ss = (c- - c+)/2, cs = (s+ - s-)/2, sc = (s+ + s-)/2 (- : k_a - k_b).
+        terms = ((minus, cs | sc, np.where(cs, -0.5, 0.5)), (plus, cs | sc, np.where(ss, -0.5, 0.5)))
         # Canonical m: the first non-zero entry positive; sin(-m) = -sin(m), cos(-m) = cos(m).
         table: dict = {}
         rows, cols, vals = [], [], []

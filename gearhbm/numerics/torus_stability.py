@@ -28,6 +28,7 @@ DEFAULT_STEPS = 96
 DEFAULT_DISCARD = 20
 # A largest exponent within this of 0 (per unit dimensionless time) is not decided either way.
 DEFAULT_MARGIN = 1e-3
+MAX_PHASE_STEP = 0.05
 
 
 @dataclass(frozen=True)
@@ -61,7 +62,7 @@ def lyapunov_exponents(solution, excitation, cycles: int = DEFAULT_CYCLES, steps
     solution : the torus point (its coefficients give z(t) at any t).
     excitation : the ``MultiFrequencyHB.excitation`` it was solved with (W, C, b, kappa harmonics).
     cycles : mesh-1 cycles 2 pi / Lambda integrated (after `discard` more for alignment).
-    steps : RK4 steps per cycle.
+    steps : RK4 steps per cycle, at least (more when h * omega_max would exceed MAX_PHASE_STEP).
     """
     for name, v, lo in (("cycles", cycles, 1), ("steps", steps, 8), ("discard", discard, 0)):
         if not isinstance(v, (int, np.integer)) or v < lo:
@@ -69,6 +70,11 @@ def lyapunov_exponents(solution, excitation, cycles: int = DEFAULT_CYCLES, steps
     ex = excitation
     L = ex.n_coordinates
     period = 2 * np.pi / solution.Lambda
+    # At least `steps` per cycle, and h * omega_max <= MAX_PHASE_STEP for the stiffest mode (the
+    # Liouville sum then holds to ~1e-7 at every Lambda; a fixed count per cycle fails at low Lambda).
+    kap_max = 1.0 + np.abs(ex.stiffness_harmonics).sum(axis=(1, 2)).max(initial=0.0)
+    omega_max = float(np.sqrt(np.max(np.abs(np.linalg.eigvals(ex.W))) * kap_max))
+    steps = max(int(steps), int(np.ceil(period * omega_max / MAX_PHASE_STEP)))
     h = period / steps
     n_total = (cycles + discard) * steps
     # z and the stiffness at every half step, in one synthesis product (RK4 needs the midpoints).
