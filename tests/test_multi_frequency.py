@@ -12,9 +12,10 @@ from gearhbm.model.clearance import dead_zone_np
 from gearhbm.model.equations import GearTrainModel
 from gearhbm.model.parameter_sets import load_parameter_set
 from gearhbm.numerics.hbm import HarmonicBalance
-from gearhbm.numerics.multi_frequency import MultiFrequencyHB, TorusSolution
+from gearhbm.numerics.multi_frequency import MultiFrequencyHB
 from gearhbm.numerics.torus_basis import TorusBasis
 from gearhbm.numerics.torus_continuation import trace
+from gearhbm.numerics.torus_record import fit_torus, torus_test
 from gearhbm.numerics.torus_stability import lyapunov_exponents
 
 PAPER = load_parameter_set("al-shyyab-kahraman-2005")
@@ -132,11 +133,14 @@ def test_quasi_periodic_response_matches_numerical_integration(Lambda, approach)
     sol = solve_ivp(_numpy_rhs(PAPER, mf.excitation.rates, Lambda), (0, T1), y0, method="DOP853",
                     rtol=1e-8, atol=1e-10, dense_output=True, max_step=0.2)
     t = np.arange(T0, T1, 0.05)
-    E = mf.basis.synthesis_matrix(np.outer(t * Lambda, mf.excitation.rates))
-    fit, *_ = np.linalg.lstsq(E, sol.sol(t)[:2].T, rcond=None)
-    ni = TorusSolution(Lambda, fit.T.ravel(), mf.basis, mf.excitation.rates, 0.0, 0)
+    ni = fit_torus(t, sol.sol(t)[:2], mf.basis, mf.excitation.rates, Lambda)
     for base in (0, 1):
         np.testing.assert_allclose(hb.mesh_order_rms(base), ni.mesh_order_rms(base), rtol=5e-3)
+    # The mesh-1 Poincare section of the record is a closed curve in the phase of mesh 2.
+    tn = np.arange(np.ceil(T0 * Lambda / (2 * np.pi)), np.floor(T1 * Lambda / (2 * np.pi))) * 2 * np.pi / Lambda
+    assert torus_test(sol.sol(tn).T, tn, Lambda, ROOT2).on_torus
+    scattered = np.random.default_rng(3).permutation(sol.sol(tn).T)     # the same points, order lost
+    assert not torus_test(scattered, tn, Lambda, ROOT2).on_torus
 
 
 def test_bad_bases_are_refused_before_building():
