@@ -23,6 +23,7 @@ The train must be a tree (elements = bodies - 1, connected). Every refusal is an
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -68,6 +69,9 @@ class Shaft:
     damping: float = 0.0
     between: tuple | None = None
 
+    def __post_init__(self):
+        _as_tuple(self, "gears", "between")
+
     def segment(self) -> tuple | None:
         """(gear a, gear b) of the flexible segment, or None for a rigid shaft."""
         if self.stiffness is None:
@@ -90,6 +94,12 @@ class Mesh:
     damping: float | None = None
     phase: float = 0.0
     kind: str = "external"
+
+    def __post_init__(self):
+        _as_tuple(self, "gears")
+        h = self.stiffness_harmonics
+        if isinstance(h, (list, tuple)) and all(isinstance(x, (list, tuple)) for x in h):
+            object.__setattr__(self, "stiffness_harmonics", tuple(tuple(x) for x in h))
 
     def kappa_harmonics(self, field: str = "mesh") -> list:
         """[[cos, sin], ...] of kappa(t): the given harmonics, or those of the contact ratio."""
@@ -273,6 +283,54 @@ class GearTrain:
         if not isinstance(self.label, str):
             raise ArgumentError("train.label", self.label, "a string")
 
+    # --- plain data (study files, presets) -------------------------------------------------------
+    def to_dict(self) -> dict:
+        """The train as plain data (the keys of a study file's ``[train]``; None values left out)."""
+        def plain(obj):
+            out = {}
+            for f in dataclasses.fields(obj):
+                value = getattr(obj, f.name)
+                if value is None or (f.name == "label" and not value):
+                    continue
+                out[f.name] = _plain(value)
+            return out
+        d = plain(self)
+        for name in ("gears", "shafts", "meshes"):
+            d[name] = [plain(x) for x in getattr(self, name)]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict, prefix: str = "train") -> "GearTrain":
+        """The train of plain data as :meth:`to_dict` gives it (ArgumentError names a bad key)."""
+        if not isinstance(d, dict):
+            raise ArgumentError(prefix, d, "a table")
+        parts = {"gears": Gear, "shafts": Shaft, "meshes": Mesh}
+        top = _known(prefix, d, [f.name for f in dataclasses.fields(cls)])
+        for name, kind in parts.items():
+            items = d.get(name)
+            if not isinstance(items, list):
+                raise ArgumentError(f"{prefix}.{name}", items, f"a list of tables ([[{prefix}.{name}]])")
+            fields = [f.name for f in dataclasses.fields(kind)]
+            built = []
+            for i, item in enumerate(items):
+                where = f"{prefix}.{name}[{i}]"
+                if not isinstance(item, dict):
+                    raise ArgumentError(where, item, "a table")
+                values = _known(where, item, fields)
+                required = [f.name for f in dataclasses.fields(kind) if f.default is dataclasses.MISSING]
+                for r in required:
+                    if r not in values:
+                        raise ArgumentError(f"{where}.{r}", None, "a value")
+                for key in ("gears", "between"):
+                    if isinstance(values.get(key), list):
+                        values[key] = tuple(values[key])
+                built.append(kind(**values))
+            top[name] = tuple(built)
+        for r in ("input_gear", "input_torque", "output_gears", "characteristic_length"):
+            if r not in top:
+                raise ArgumentError(f"{prefix}.{r}", None, "a value")
+        return cls(**top)
+
     # --- derived ------------------------------------------------------------------------------
     def gear(self, name: str) -> Gear:
         """The gear called `name`."""
@@ -338,6 +396,29 @@ def _finite(v) -> bool:
 def _positive(field: str, v) -> None:
     if not (_finite(v) and v > 0):
         raise ArgumentError(field, v, "a number > 0")
+
+
+def _as_tuple(obj, *names) -> None:
+    """Lists given for sequence fields stored as tuples (so equal parts compare equal)."""
+    for name in names:
+        value = getattr(obj, name)
+        if isinstance(value, list):
+            object.__setattr__(obj, name, tuple(value))
+
+
+def _plain(value):
+    if isinstance(value, (tuple, list)):
+        return [_plain(x) for x in value]
+    if isinstance(value, np.floating):
+        return float(value)
+    return value
+
+
+def _known(where: str, d: dict, fields) -> dict:
+    for key in d:
+        if key not in fields:
+            raise ArgumentError(f"{where}.{key}", d[key], f"a key of {where}: {', '.join(fields)}")
+    return dict(d)
 
 
 def _name(field: str, v, seen: set) -> None:

@@ -1,10 +1,11 @@
-"""Named, cited parameter sets: ``load_parameter_set(name, convention=...)``."""
+"""Named, cited parameter sets: ``load_parameter_set(name, convention=...)`` (two-mesh GearData)
+and ``gear_train(name)`` (topologies, :class:`~gearhbm.model.train.GearTrain`)."""
 from __future__ import annotations
 
 import difflib
 
 from gearhbm.errors import ConfigError
-from . import al_shyyab_kahraman_2005
+from . import al_shyyab_kahraman_2005, trains
 
 _SETS = {"al-shyyab-kahraman-2005": al_shyyab_kahraman_2005}
 
@@ -37,3 +38,18 @@ def gear_data(name: str, **overrides):
 def load_parameter_set(name: str, convention: str = "paper", omega_c: float | None = None, **overrides):
     """Dimensionless ModelParams of a named gear train."""
     return gear_data(name, **overrides).to_model(convention=convention, omega_c=omega_c)
+
+
+def available_trains() -> list[str]:
+    """Names of the preset gear-train topologies."""
+    return sorted(trains.TRAINS)
+
+
+def gear_train(name: str, **changes):
+    """The named preset :class:`~gearhbm.model.train.GearTrain` (``changes`` replace its fields)."""
+    key = canonical_name(name)
+    if key not in trains.TRAINS:
+        best = difflib.get_close_matches(key, trains.TRAINS, n=1)
+        raise ConfigError("train.preset", name, f"one of {available_trains()}"
+                          + (f" (did you mean {best[0]!r}?)" if best else ""))
+    return trains.TRAINS[key](**changes)
