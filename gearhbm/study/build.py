@@ -13,6 +13,7 @@ from gearhbm.model.equations import GearTrainModel, ParameterLayout, Shape
 from gearhbm.model.gears import GearData
 from gearhbm.model.params import ModelParams
 from gearhbm.model.stiffness import contact_ratio_harmonics
+from gearhbm.model.train import GearTrain
 from gearhbm.study.schema import renamed
 
 STIFFNESS_KEYS = ("mesh1_stiffness", "mesh2_stiffness")
@@ -25,6 +26,13 @@ def model_params(sec) -> ModelParams:
     """The dimensionless ModelParams of a ModelSection (ConfigError if not physical)."""
     if sec.source == "explicit":
         p = explicit_params(sec.coefficients, "model")
+    elif sec.source == "train":
+        try:
+            p = build_train("train", sec.train).to_model(convention=sec.convention, omega_c=sec.omega_c)
+        except ArgumentError as err:
+            raise renamed(err, {}, "train") from None
+        if sec.dimensionless:
+            p = apply_dimensionless(p, sec.dimensionless)
     else:
         if sec.source == "preset":
             prefix = "model.overrides"
@@ -53,6 +61,21 @@ def model_params(sec) -> ModelParams:
     if sec.label:
         p = p.replace(label=sec.label)
     return p
+
+
+def build_train(prefix: str, values: dict) -> GearTrain:
+    """The GearTrain of a type-checked [train] table (a preset with its replaced keys, or the
+    whole topology); a ConfigError names the field (``train.meshes[2].gears``)."""
+    values = dict(values)
+    try:
+        if "preset" in values:
+            base = parameter_sets.gear_train(values.pop("preset")).to_dict()
+            if "output_gears" in values:            # the preset's shares belong to its own outputs
+                base.pop("output_shares", None)
+            values = {**base, **values}
+        return GearTrain.from_dict(values, prefix=prefix)
+    except ArgumentError as err:
+        raise renamed(err, {}, prefix) from None
 
 
 def resolve_stiffness(d: dict) -> dict:

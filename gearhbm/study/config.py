@@ -45,7 +45,7 @@ __all__ = ["STUDY_FILE", "SECTIONS", "CASE_SECTIONS", "StudyConfig", "load_study
            "SWEEPS", "LAMBDA_NAMES"]
 
 STUDY_FILE = "study.toml"
-SECTIONS = ("study", "model", "gears", "hbm", "continuation", "stability", "ni", "figures", "cases", "grid",
+SECTIONS = ("study", "model", "gears", "train", "hbm", "continuation", "stability", "ni", "figures", "cases", "grid",
             "bifurcation", "verification", "subharmonics", "maps", "run")
 # Sections about how a run is carried out, not what it computes: outside every hash.
 UNHASHED = ("run",)
@@ -90,9 +90,9 @@ class StudyConfig:
         for s in SECTIONS:
             if s in d and s != "cases":
                 v.table(s, d[s])
-        if "model" not in d and "gears" not in d:
-            raise ConfigError("model", None, "a [model] section (explicit coefficients or a preset) "
-                              "or a [gears] table")
+        if "model" not in d and "gears" not in d and "train" not in d:
+            raise ConfigError("model", None, "a [model] section (explicit coefficients or a preset), "
+                              "a [gears] table or a [train] topology")
         if "continuation" not in d:
             raise ConfigError("continuation", None, "a [continuation] section with start and stop")
         once = _Memo(memo).once
@@ -100,8 +100,9 @@ class StudyConfig:
         cont = once("continuation", (d["continuation"],), lambda: ContinuationSection.from_dict(d["continuation"]))
         study = StudySection.from_dict(d.get("study", {}))
         study = dataclasses.replace(study, kind=_study_kind(d, study))
-        model_in = (d.get("model", {}), d.get("gears"))
-        model = once("model", model_in, lambda: ModelSection.from_dict(d.get("model", {}), d.get("gears")))
+        model_in = (d.get("model", {}), d.get("gears"), d.get("train"))
+        model = once("model", model_in, lambda: ModelSection.from_dict(d.get("model", {}), d.get("gears"),
+                                                                        d.get("train")))
         cfg = cls(study=study, model=model, hbm=hbm, continuation=cont,
                   stability=once("stability", (d.get("stability"),),
                                  lambda: StabilitySection.from_dict(d.get("stability", {}))),
@@ -194,6 +195,8 @@ class StudyConfig:
         d = {"study": self.study.to_dict(), "model": self.model.to_dict()}
         if self.model.source == "gears":
             d["gears"] = dict(self.model.gears)
+        if self.model.source == "train":
+            d["train"] = dict(self.model.train)
         d.update(hbm=self.hbm.to_dict(), continuation=self.continuation.to_dict(),
                  stability=self.stability.to_dict())
         if self.ni is not None:

@@ -1,8 +1,9 @@
 """[model] and [gears]: where the dimensionless coefficients of a study come from.
 
-Three forms: every coefficient explicit, a named preset with dimensional ``overrides``, or a
-[gears] table of dimensional data; the last two are reduced with ``convention`` and ``omega_c``
-and then take the ``[model.dimensionless]`` values. Their keys are declared here once (docs and
+Four forms: every coefficient explicit, a named preset with dimensional ``overrides``, a
+[gears] table of dimensional data, or a [train] topology (shafts, gears, meshes); the last three
+are reduced with ``convention`` and ``omega_c`` and then take the ``[model.dimensionless]``
+values (a [train] only with ``convention = "physical"``). Their keys are declared here once (docs and
 JSON Schema come from the declarations); the model itself is built by ``gearhbm.study.build``.
 """
 from __future__ import annotations
@@ -15,8 +16,9 @@ from gearhbm.errors import ArgumentError, ConfigError
 from gearhbm.model import parameter_sets
 from gearhbm.model.gears import CONVENTIONS, GearData
 from gearhbm.model.params import ModelParams, as_fraction
+from gearhbm.model.train import MESH_KINDS
 from gearhbm.model.stiffness import DEFAULT_SINGLE_PAIR_RATIO, contact_ratio_harmonics
-from gearhbm.study.build import STIFFNESS_KEYS, model_params
+from gearhbm.study.build import STIFFNESS_KEYS, build_train, model_params
 from gearhbm.study.resources import MAX_HARMONICS
 from gearhbm.study.schema import Key, parse_keys, renamed
 
@@ -103,6 +105,75 @@ STIFFNESS_TABLE = (
         valid_doc="(0, 1]"))
 STIFFNESS_TABLE_KEYS = tuple(k.name for k in STIFFNESS_TABLE)
 
+# [train]: a topology of shafts, gears and meshes (gearhbm.model.train), SI units.
+_NAMES = {"type": "array", "items": {"type": "string"}}
+
+
+def _tables(name):
+    return {"type": "array", "items": {"$ref": f"#/definitions/train_{name}"}}
+
+
+_NEEDED = "a value (or preset = \"...\")"
+TRAIN = (
+    Key("preset", "string", None, "a preset topology (`al-shyyab-kahraman-2005`, `single-pair`, "
+        "`three-stage-reducer`, `three-stage-reducer-flexible`, `pinion-two-gears`); the other keys given "
+        "replace the preset's (a list such as `meshes` as a whole)", default_doc="none"),
+    Key("characteristic_length", "number", doc="b_c [m]: deflections are in units of b_c", required=_NEEDED,
+        valid_doc="> 0"),
+    Key("input_gear", "string", doc="the gear the input torque acts on", required=_NEEDED),
+    Key("input_torque", "number", doc="input torque [N m], in the global sense of rotation", required=_NEEDED,
+        valid_doc="!= 0"),
+    Key("output_gears", "list", doc="gears the load torques act on; their torques follow from the static balance",
+        required=_NEEDED, type_doc="list of gear names", json=_NAMES),
+    Key("output_shares", "list", None, "fraction of the input power taken off at each output gear",
+        type_doc="numbers > 0 summing to 1", default_doc="equal shares"),
+    Key("label", "string", "", "free text shown by `gearhbm info`", default_doc="none"),
+    Key("gears", "list", doc="`[[train.gears]]` tables, keys below", required=_NEEDED, type_doc="list of tables",
+        json=_tables("gear")),
+    Key("shafts", "list", doc="`[[train.shafts]]` tables, keys below; every gear is on one shaft",
+        required=_NEEDED, type_doc="list of tables", json=_tables("shaft")),
+    Key("meshes", "list", doc="`[[train.meshes]]` tables, keys below; mesh 1 sets omega_c and Lambda. The "
+        "train must be a tree: meshes + flexible shafts = rigid bodies - 1, all connected", required=_NEEDED,
+        type_doc="list of tables", json=_tables("mesh")))
+TRAIN_GEAR = (
+    Key("name", "string", doc="name of the gear (used by shafts and meshes)", required="a value"),
+    Key("teeth", "integer", doc="tooth count Z", required="a value", ge=1),
+    Key("inertia", "number", doc="polar inertia [kg m^2]", required="a value", gt=0),
+    Key("base_radius", "number", None, "base radius r_b [m] (give this or `module`)", gt=0, default_doc="none"),
+    Key("module", "number", None, "module m [m]: r_b = Z m cos(alpha) / 2", gt=0, default_doc="none"),
+    Key("pressure_angle", "number", 20.0, "pressure angle alpha [deg] (with `module`)", ge=0, lt=90))
+TRAIN_SHAFT = (
+    Key("name", "string", doc="name of the shaft", required="a value"),
+    Key("gears", "list", doc="the gears on it, in axial order", required="a value", type_doc="list of gear names",
+        json=_NAMES),
+    Key("stiffness", "number", None, "torsional stiffness [N m/rad] of the segment `between` two of its gears, "
+        "which makes them two rigid bodies joined by a spring (its twist is a coordinate of the model)",
+        gt=0, default_doc="none (a rigid shaft)"),
+    Key("damping", "number", 0.0, "torsional damping [N m s/rad] of that segment", ge=0),
+    Key("between", "list", None, "two consecutive gears of `gears` the flexible segment joins",
+        type_doc="2 gear names", default_doc="the shaft's two gears", json=_NAMES))
+TRAIN_MESH = (
+    Key("gears", "list", doc="[a, b], two gears of different rigid bodies; the base radii must be in the ratio "
+        "of the tooth counts (1e-3 relative)", required="a value", type_doc="2 gear names", json=_NAMES),
+    Key("stiffness", "number", doc="mean mesh stiffness [N/m]", required="a value", gt=0),
+    Key("backlash", "number", doc="half backlash [m]", required="a value", gt=0),
+    Key("stiffness_harmonics", "list", None, "harmonics h = 1..K of kappa(t) = k(t) / k_mean, at h (n Lambda t "
+        "+ phase)", type_doc="list of `[cos, sin]`", default_doc="none (constant stiffness)",
+        json=_HARMONIC_PAIRS),
+    Key("contact_ratio", "number", None, "involute contact ratio eps instead of `stiffness_harmonics` (the "
+        "rectangular wave of `[model]` contact-ratio tables)", gt=1, lt=2, default_doc="none"),
+    Key("harmonics", "integer", 1, "K, harmonics of the contact-ratio wave kept", ge=1, le=64),
+    Key("single_pair_ratio", "number", DEFAULT_SINGLE_PAIR_RATIO, "r = k_single / k_double of that wave", gt=0,
+        le=1),
+    Key("damping_ratio", "number", None, "zeta = c / (2 sqrt(k m_pair)), m_pair of the isolated pair (the "
+        "paper's definition); give this or `damping`", ge=0, default_doc="none"),
+    Key("damping", "number", None, "mesh damping c [N s/m]", ge=0, default_doc="none"),
+    Key("phase", "number", 0.0, "mesh phase [rad of its own mesh cycle]; 0 for mesh 1"),
+    Key("kind", "string", "external", "`external` or `internal` (a ring gear)", choices=MESH_KINDS))
+TRAIN_PARTS = {"gears": TRAIN_GEAR, "shafts": TRAIN_SHAFT, "meshes": TRAIN_MESH}
+TRAIN_PART_NAMES = {"gears": "gear", "shafts": "shaft", "meshes": "mesh"}     # [[train.gears]] -> train_gear
+TRAIN_CONVENTION = "physical"
+
 # Named parameters a [model] ``set`` table may not assign (the continuation names, not Lambda).
 SET_EXCLUDED = ("Lambda", "Omega", "eps")
 
@@ -112,8 +183,9 @@ class ModelSection:
     """[model] (and [gears]): where the dimensionless coefficients come from.
 
     ``source`` is ``"explicit"`` (every coefficient given), ``"preset"`` (a named parameter set,
-    with dimensional ``overrides``) or ``"gears"`` (a [gears] table of dimensional data). The
-    last two convert with ``convention`` and ``omega_c`` and then apply ``dimensionless``.
+    with dimensional ``overrides``), ``"gears"`` (a [gears] table of dimensional data) or
+    ``"train"`` (a [train] topology). The last three convert with ``convention`` and
+    ``omega_c`` and then apply ``dimensionless``.
     """
 
     source: str
@@ -124,6 +196,7 @@ class ModelSection:
     overrides: dict = field(default_factory=dict)
     dimensionless: dict = field(default_factory=dict)
     gears: dict = field(default_factory=dict)
+    train: dict = field(default_factory=dict)    # a [train] topology, normalized
     label: str = ""
     set: dict = field(default_factory=dict)      # named parameters assigned last (kappa = 0.1)
 
@@ -131,12 +204,31 @@ class ModelSection:
     GEARS_KEYS = GEARS_KEYS
 
     @classmethod
-    def from_dict(cls, model: dict, gears: dict | None) -> "ModelSection":
+    def from_dict(cls, model: dict, gears: dict | None, train: dict | None = None) -> "ModelSection":
         model = dict(model)
         label = v.string("model.label", model.pop("label")) if "label" in model else ""
         assigned = set_values("model.set", model.pop("set")) if "set" in model else {}
-        sec = cls._parse(model, gears, label)
+        if train is not None:
+            sec = cls._parse_train(model, gears, train, label)
+        else:
+            sec = cls._parse(model, gears, label)
         return dataclasses.replace(sec, set=assigned) if assigned else sec
+
+    @classmethod
+    def _parse_train(cls, model: dict, gears: dict | None, train: dict, label: str) -> "ModelSection":
+        if gears is not None:
+            raise ConfigError("gears", gears, "absent when the study has a [train] topology (one or the other)")
+        _no_coefficients(model)
+        if "preset" in model:
+            raise ConfigError("model.preset", model["preset"], "absent with a [train] section (use train.preset)")
+        v.check_keys("model", model, tuple(k for k in GEARS_KEYS if k not in ("label", "set")))
+        convention = model.get("convention", TRAIN_CONVENTION)
+        if convention != TRAIN_CONVENTION:
+            raise ConfigError("model.convention", convention, f'"{TRAIN_CONVENTION}" (the only convention of a '
+                              '[train] topology: every mesh coordinate signed so that its static force is > 0)')
+        values = train_values("train", train)
+        return cls(source="train", train=values, label=label, **_conversion({**model, "convention": convention},
+                                                                           (TRAIN_CONVENTION,)))
 
     @classmethod
     def _parse(cls, model: dict, gears: dict | None, label: str) -> "ModelSection":
@@ -199,8 +291,8 @@ def _no_coefficients(model: dict) -> None:
                               "comes from a preset or [gears] (dimensionless values replace the converted ones)")
 
 
-def _conversion(model: dict) -> dict:
-    out = {"convention": v.string("model.convention", model.get("convention", "paper"), CONVENTIONS)}
+def _conversion(model: dict, conventions=CONVENTIONS) -> dict:
+    out = {"convention": v.string("model.convention", model.get("convention", "paper"), conventions)}
     if "omega_c" in model:
         out["omega_c"] = v.number("model.omega_c", model["omega_c"], gt=0)
     dim = v.table("model.dimensionless", model.get("dimensionless", {}))
@@ -222,6 +314,34 @@ def mesh_ratio(name, value):
         raise renamed(err, {}, prefix=name.rsplit(".", 1)[0]) from None
     # Normalize to the plain form the fraction reads back from, so equal ratios hash equally.
     return int(fr) if fr.denominator == 1 else f"{fr.numerator}/{fr.denominator}"
+
+
+def train_values(prefix: str, d: dict) -> dict:
+    """A [train] table type-checked and validated as a topology; normalized (defaults filled in).
+
+    With ``preset`` the table is kept as written (the preset and the keys replacing its own);
+    without, it is the train's plain data (:meth:`GearTrain.to_dict`), so equal trains hash equally.
+    """
+    v.table(prefix, d)
+    keys = TRAIN if "preset" not in d else tuple(dataclasses.replace(k, required=None) for k in TRAIN)
+    out = {k: x for k, x in parse_keys(prefix, keys, d).items() if k in d}
+    for name, keys in TRAIN_PARTS.items():
+        if name in out:
+            items = out[name]
+            if not all(isinstance(x, dict) for x in items):
+                raise ConfigError(f"{prefix}.{name}", items, f"a list of tables ([[{prefix}.{name}]])")
+            out[name] = [{k: x for k, x in parse_keys(f"{prefix}.{name}[{i}]", keys, item).items() if x is not None}
+                         for i, item in enumerate(items)]
+    for key in ("output_gears", "output_shares"):
+        if key in out:
+            out[key] = v.numbers(f"{prefix}.{key}", out[key]) if key == "output_shares" else \
+                [v.string(f"{prefix}.{key}", g) for g in out[key]]
+    for i, mesh in enumerate(out.get("meshes", [])):
+        if "stiffness_harmonics" in mesh:
+            mesh["stiffness_harmonics"] = v.numbers(f"{prefix}.meshes[{i}].stiffness_harmonics",
+                                                    mesh["stiffness_harmonics"])
+    train = build_train(prefix, out)
+    return out if "preset" in out else train.to_dict()
 
 
 def gear_values(prefix: str, d: dict) -> dict:

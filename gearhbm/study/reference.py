@@ -19,7 +19,8 @@ from gearhbm.study import optimization_schema as opt
 from gearhbm.study.config import SECTIONS
 from gearhbm.study.grid import CASE_FIELDS, CASE_SECTIONS, GRID_FIELDS
 from gearhbm.study.maps import MapsSection
-from gearhbm.study.model_section import CONVERTED, DIMENSIONLESS, EXPLICIT, GEARS, STIFFNESS_TABLE
+from gearhbm.study.model_section import (CONVERTED, DIMENSIONLESS, EXPLICIT, GEARS, STIFFNESS_TABLE, TRAIN,
+                                         TRAIN_PART_NAMES, TRAIN_PARTS)
 from gearhbm.study.schema import plain
 from gearhbm.study.sections import (BifurcationSection, ContinuationSection, FiguresSection, HbmSection,
                                     NiSection, RunSection, StabilitySection, StudySection,
@@ -149,6 +150,7 @@ def json_schema() -> dict:
         "model": table_schema(_unique(EXPLICIT + CONVERTED), "explicit dimensionless coefficients, or "
                               'preset = "..." with overrides, or the conversion of a [gears] table', required=False),
         "gears": table_schema(GEARS, "dimensional data of the two-mesh train (SI units)"),
+        "train": table_schema(TRAIN, "a gear train as a topology: shafts, gears, meshes (SI units)", required=False),
         "hbm": table_schema(HbmSection.FIELDS, "the harmonic-balance discretization"),
         "continuation": table_schema(ContinuationSection.FIELDS + ContinuationSection.OPTIONS,
                                      "pseudo-arclength continuation from start to stop"),
@@ -180,7 +182,9 @@ def json_schema() -> dict:
         "definitions": {"contact_ratio_table": table_schema(STIFFNESS_TABLE, "mesh stiffness from the contact ratio"),
                   "gears_partial": table_schema(GEARS, "any [gears] key", required=False),
                   "dimensionless": table_schema(DIMENSIONLESS, "dimensionless values", required=False),
-                  "design_variable": table_schema(opt.VARIABLE, "one design variable")},
+                  "design_variable": table_schema(opt.VARIABLE, "one design variable"),
+                  **{f"train_{TRAIN_PART_NAMES[name]}": table_schema(keys, f"one of [[train.{name}]]")
+                     for name, keys in TRAIN_PARTS.items()}},
     }
 
 
