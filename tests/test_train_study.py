@@ -1,0 +1,86 @@
+"""A [train] study file: parsed, refused with the field named, and run to the numbers of [gears]."""
+import numpy as np
+import pytest
+
+from gearhbm.errors import ConfigError
+from gearhbm.io import read_csv
+from gearhbm.model.parameter_sets import trains
+from gearhbm.study.config import StudyConfig, loads_study
+from gearhbm.study.runner import run_study
+from study_snippets import coarse_numerics, write
+
+PAPER_TRAIN = trains.toml_snippet("al-shyyab-kahraman-2005")
+
+# The same train as a [gears] table (Table 1), reduced with the physical convention.
+PAPER_GEARS = """[model]
+convention = "physical"
+
+[gears]
+base_radius = [0.10, 0.05, 0.10, 0.05]
+inertia = [0.074, 0.0046, 0.0375, 0.0023]
+mesh_stiffness = [5e8, 2.5e8]
+mesh_damping = [2721.0, 1360.0]
+torque = 100.0
+characteristic_length = 30e-6
+backlash = [30e-6, 30e-6]
+mesh1_stiffness = [[0.3, 0.0]]
+mesh2_stiffness = [[0.3, 0.0]]
+"""
+
+
+def test_train_study_parses_and_normalizes():
+    cfg = loads_study(PAPER_TRAIN + coarse_numerics())
+    assert cfg.model.source == "train"
+    d = cfg.to_dict()
+    assert d["model"] == {"convention": "physical"} and d["train"]["input_gear"] == "g1"
+    assert StudyConfig.from_dict(d) == cfg
+    preset = loads_study('[train]\npreset = "al-shyyab-kahraman-2005"\n' + coarse_numerics())
+    assert np.array_equal(preset.params().stiffness, cfg.params().stiffness)
+    assert preset.to_dict()["train"] == {"preset": "al-shyyab-kahraman-2005"}
+    half = loads_study('[train]\npreset = "al-shyyab-kahraman-2005"\ninput_torque = 50.0\n' + coarse_numerics())
+    assert np.allclose(half.params().force, cfg.params().force / 2, rtol=1e-14)
+
+
+@pytest.mark.parametrize("text, field", [
+    ('[model]\nconvention = "paper"\n' + PAPER_TRAIN, "model.convention"),
+    (PAPER_TRAIN.replace("teeth = 40", "teeth = 0", 1), "train.gears[1].teeth"),
+    (PAPER_TRAIN.replace('gears = ["g3", "g4"]', 'gears = ["g2", "g3"]'), "train.meshes[1].gears"),
+    (PAPER_TRAIN.replace('gears = ["g3", "g4"]', 'gears = ["g3", "g5"]'), "train.meshes[1].gears"),
+    (PAPER_TRAIN.replace('gears = ["g4"]', 'gears = []'), "train.shafts[2].gears"),
+    (PAPER_TRAIN.replace("stiffness = 500000000.0", "stifness = 5e8"), "train.meshes[0].stifness"),
+    (PAPER_TRAIN.replace("[[train.gears]]\nname = \"g1\"", "[[train.gears]]\nname = \"g1\"\ncolour = 1"),
+     "train.gears[0].colour"),
+    ('[train]\npreset = "paper"\n', "train.preset"),
+    ('[train]\ninput_gear = "g1"\n', "train.characteristic_length"),
+    (PAPER_TRAIN + "\n[gears]\ntorque = 1.0\n", "gears"),
+])
+def test_bad_train_tables_are_refused_naming_the_field(text, field):
+    with pytest.raises(ConfigError) as err:
+        loads_study(text + coarse_numerics())
+    assert err.value.field == field, str(err.value)
+
+
+def test_a_gear_on_no_shaft_is_refused():
+    text = PAPER_TRAIN.replace('[[train.shafts]]\nname = "output"\ngears = ["g4"]\ndamping = 0.0\n', "")
+    with pytest.raises(ConfigError) as err:
+        loads_study(text + coarse_numerics())
+    assert err.value.field == "train.gears[3]"
+
+
+def test_train_study_runs_to_the_numbers_of_the_gears_study(tmp_path):
+    numerics = coarse_numerics(stop=1.2)
+    a = write(tmp_path / "train", PAPER_TRAIN + numerics)
+    b = write(tmp_path / "gears", PAPER_GEARS + numerics)
+    for d in (a, b):
+        assert run_study(d, only="hbm", progress=False)["status"] == "completed"
+    ta, tb = read_csv(a / "results/branch.csv"), read_csv(b / "results/branch.csv")
+    assert list(ta) == list(tb)
+    assert len(ta["Lambda"]) > 10
+    for col in ta:
+        if not all(isinstance(v, (int, float)) for v in tb[col]):
+            assert list(ta[col]) == list(tb[col]), col           # contact labels, stability flags
+            continue
+        x, y = np.asarray(ta[col], dtype=float), np.asarray(tb[col], dtype=float)
+        assert x.shape == y.shape, col
+        scale = max(np.nanmax(np.abs(y)), 1e-300) if np.any(np.isfinite(y)) else 1.0
+        assert np.allclose(x, y, rtol=0, atol=1e-9 * scale, equal_nan=True), col
