@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gearhbm.errors import ArgumentError
-from gearhbm.model import parameter_sets
+from gearhbm.model import parameter_sets, reduction
 from gearhbm.model.params import ModelParams
 from gearhbm.model.parameter_sets import trains
 from gearhbm.model.train import Gear, GearTrain, Mesh, Shaft
@@ -83,6 +83,11 @@ def test_reduction_is_a_positive_definite_tree_with_balanced_static_loads(factor
     assert np.all(np.linalg.eigvalsh(S) > 0)
     assert np.allclose(np.sort(np.linalg.eigvals(W).real), np.sort(np.linalg.eigvalsh(S)), rtol=1e-10)
     assert W[0, 0] == pytest.approx(1.0, rel=1e-14)
+    # the dimensionless static balance W g = f gives the static forces: g_l = F_l / (k_l b_c)
+    W2, _, f, _ = reduction.dimensionless(red)
+    assert np.allclose(W2, W, rtol=1e-14)
+    g = np.linalg.solve(W2, f)
+    assert np.allclose(g * red.stiffness * red.b_c, red.static_force, rtol=1e-10)
 
 
 def test_reducer_kinematics_and_scales():

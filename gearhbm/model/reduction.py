@@ -24,6 +24,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from fractions import Fraction
 
 import numpy as np
 
@@ -127,14 +128,20 @@ def has_general_fields() -> bool:
     return "mesh_ratios" in {f.name for f in dataclasses.fields(ModelParams)}
 
 
-def model_params(train, red: Reduction) -> ModelParams:
-    """The dimensionless ModelParams of a reduced train (see the module docstring)."""
+def dimensionless(red: Reduction) -> tuple:
+    """(W, C, f, b) of a reduced train: G k_j / omega_c^2, G c_j / omega_c, A M^-1 T /
+    (omega_c^2 b_c), b / b_c."""
     wc, bc = red.omega_c, red.b_c
     G = red.G
     W = G * red.stiffness[None, :] / wc**2
     C = G * red.damping[None, :] / wc
     f = (red.A @ (red.torque / red.inertia)) / (wc**2 * bc)
-    b = red.backlash / bc
+    return W, C, f, red.backlash / bc
+
+
+def model_params(train, red: Reduction) -> ModelParams:
+    """The dimensionless ModelParams of a reduced train (see the module docstring)."""
+    W, C, f, b = dimensionless(red)
     top = red.topology
     mesh_of = {i: train.meshes[e.index] for i, e in enumerate(top.elements) if e.kind == "mesh"}
     ks = [mesh_of[i].kappa_harmonics(f"train.meshes[{top.elements[i].index}]")
@@ -142,7 +149,7 @@ def model_params(train, red: Reduction) -> ModelParams:
     ratios, phases = [], []
     it = iter(red.mesh_ratios)
     for i in range(len(top.elements)):
-        ratios.append(next(it) if i in mesh_of else 1)
+        ratios.append(next(it) if i in mesh_of else Fraction(1))
         phases.append(float(mesh_of[i].phase) if i in mesh_of else 0.0)
     common = dict(stiffness=W, damping=C, force=f, backlash=b, mesh_stiffness=ks,
                   label=train.label or "from a gear-train topology (physical convention)",
