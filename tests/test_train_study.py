@@ -84,3 +84,46 @@ def test_train_study_runs_to_the_numbers_of_the_gears_study(tmp_path):
         assert x.shape == y.shape, col
         scale = max(np.nanmax(np.abs(y)), 1e-300) if np.any(np.isfinite(y)) else 1.0
         assert np.allclose(x, y, rtol=0, atol=1e-9 * scale, equal_nan=True), col
+
+
+BAD_VALUES = [-1, 0, 1e300, "three", True, [1, 2], {"a": 1}, float("nan"), [], ["g1", "g1"], [[1, 2, 3]], 2.5]
+
+
+def _train_variants():
+    import copy
+    import tomllib
+    base = tomllib.loads(PAPER_TRAIN)["train"]
+    out = []
+    for key in base:
+        if key in ("gears", "shafts", "meshes"):
+            for i, item in enumerate(base[key]):
+                for k in list(item) + ["stiffness", "between", "contact_ratio", "module"]:
+                    out += [(f"{key}[{i}].{k}", (key, i, k, bad)) for bad in BAD_VALUES]
+        else:
+            out += [(key, (key, None, None, bad)) for bad in BAD_VALUES]
+    variants = []
+    for label, (key, i, k, bad) in out:
+        d = copy.deepcopy(base)
+        if i is None:
+            d[key] = bad
+        else:
+            d[key][i][k] = bad
+        variants.append((label, d))
+    return variants
+
+
+def test_fuzzed_train_tables_are_refused_in_one_line_or_accepted():
+    """Every bad value in every key of every part: a one-line ConfigError naming a train field
+    (or the model it would build), never another exception."""
+    from gearhbm.study.config import StudyConfig
+    import tomllib
+    numerics = tomllib.loads(coarse_numerics())
+    refused = 0
+    for label, d in _train_variants():
+        try:
+            StudyConfig.from_dict({"train": d, **numerics})
+        except ConfigError as err:
+            refused += 1
+            assert "\n" not in str(err), (label, str(err))
+            assert err.field.startswith(("train", "model", "continuation", "hbm")), (label, str(err))
+    assert refused > 300

@@ -147,6 +147,8 @@ class GearTrain:
                 raise ArgumentError(f"train.{name}", value, "a list")
             object.__setattr__(self, name, tuple(value))
         if self.output_shares is not None:
+            if isinstance(self.output_shares, str) or not isinstance(self.output_shares, (list, tuple)):
+                raise ArgumentError("train.output_shares", self.output_shares, "a list of fractions, one per output gear")
             object.__setattr__(self, "output_shares", tuple(self.output_shares))
         self._check_gears()
         self._check_shafts()
@@ -188,7 +190,7 @@ class GearTrain:
             if isinstance(s.gears, str) or not isinstance(s.gears, (list, tuple)) or not s.gears:
                 raise ArgumentError(f"{f}.gears", s.gears, "a list of one or more gear names")
             for g in s.gears:
-                if g not in gear_names:
+                if not isinstance(g, str) or g not in gear_names:
                     raise ArgumentError(f"{f}.gears", g, f"names of gears of train.gears ({', '.join(sorted(gear_names))})")
                 if g in placed:
                     raise ArgumentError(f"{f}.gears", g, f"a gear on one shaft only (it is on {placed[g]!r} too)")
@@ -199,6 +201,9 @@ class GearTrain:
                                         "damping is given")
                 continue
             _positive(f"{f}.stiffness", s.stiffness)
+            if s.between is not None and (not isinstance(s.between, (list, tuple))
+                                          or not all(isinstance(g, str) for g in s.between)):
+                raise ArgumentError(f"{f}.between", s.between, "two consecutive gears of the shaft's gear list")
             if not (_finite(s.damping) and s.damping >= 0):
                 raise ArgumentError(f"{f}.damping", s.damping, "a torsional damping >= 0 [N m s/rad]")
             if s.between is None and len(s.gears) != 2:
@@ -206,7 +211,7 @@ class GearTrain:
                                     "(needed when the shaft holds more than two gears)")
             seg = s.segment()
             pairs = list(zip(s.gears[:-1], s.gears[1:]))
-            if len(seg) != 2 or (tuple(seg) not in pairs and tuple(seg[::-1]) not in pairs):
+            if not isinstance(seg, tuple) or len(seg) != 2 or (tuple(seg) not in pairs and tuple(seg[::-1]) not in pairs):
                 raise ArgumentError(f"{f}.between", list(seg), "two consecutive gears of the shaft's gear list")
         for i, g in enumerate(self.gears):
             if g.name not in placed:
@@ -222,7 +227,7 @@ class GearTrain:
             if not isinstance(m, Mesh):
                 raise ArgumentError(f, m, "a Mesh")
             if isinstance(m.gears, str) or not isinstance(m.gears, (list, tuple)) or len(m.gears) != 2 \
-                    or any(g not in gears for g in m.gears) or m.gears[0] == m.gears[1]:
+                    or any(not isinstance(g, str) or g not in gears for g in m.gears) or m.gears[0] == m.gears[1]:
                 raise ArgumentError(f"{f}.gears", m.gears, f"two different gears of train.gears ({', '.join(gears)})")
             key = frozenset(m.gears)
             if key in pairs:
@@ -247,6 +252,8 @@ class GearTrain:
             value, name = (m.damping, "damping") if m.damping is not None else (m.damping_ratio, "damping_ratio")
             if not (_finite(value) and value >= 0):
                 raise ArgumentError(f"{f}.{name}", value, "a number >= 0")
+            if m.stiffness_harmonics is not None and not isinstance(m.stiffness_harmonics, (list, tuple)):
+                raise ArgumentError(f"{f}.stiffness_harmonics", m.stiffness_harmonics, "a list of [cos, sin] pairs")
             if m.contact_ratio is not None and m.stiffness_harmonics:
                 raise ArgumentError(f"{f}.contact_ratio", m.contact_ratio,
                                     "absent when stiffness_harmonics are given (one or the other)")
@@ -262,14 +269,14 @@ class GearTrain:
 
     def _check_loads(self):
         names = {g.name for g in self.gears}
-        if self.input_gear not in names:
+        if not isinstance(self.input_gear, str) or self.input_gear not in names:
             raise ArgumentError("train.input_gear", self.input_gear, "the name of a gear of train.gears")
         if not (_finite(self.input_torque) and self.input_torque != 0):
             raise ArgumentError("train.input_torque", self.input_torque, "a nonzero torque [N m]")
         if not self.output_gears:
             raise ArgumentError("train.output_gears", [], "at least one gear the load acts on")
         for g in self.output_gears:
-            if g not in names or g == self.input_gear:
+            if not isinstance(g, str) or g not in names or g == self.input_gear:
                 raise ArgumentError("train.output_gears", g, "names of gears of train.gears other than the input gear")
         if len(set(self.output_gears)) != len(self.output_gears):
             raise ArgumentError("train.output_gears", list(self.output_gears), "different gears")

@@ -332,12 +332,12 @@ def train_values(prefix: str, d: dict) -> dict:
                 raise ConfigError(f"{prefix}.{name}", items, f"a list of tables ([[{prefix}.{name}]])")
             out[name] = [{k: x for k, x in parse_keys(f"{prefix}.{name}[{i}]", keys, item).items() if x is not None}
                          for i, item in enumerate(items)]
-    for key in ("output_gears", "output_shares"):
-        if key in out:
-            out[key] = v.numbers(f"{prefix}.{key}", out[key]) if key == "output_shares" else \
-                [v.string(f"{prefix}.{key}", g) for g in out[key]]
+    if isinstance(out.get("output_gears"), list):
+        out["output_gears"] = [v.string(f"{prefix}.output_gears", g) for g in out["output_gears"]]
+    if isinstance(out.get("output_shares"), list):
+        out["output_shares"] = v.numbers(f"{prefix}.output_shares", out["output_shares"])
     for i, mesh in enumerate(out.get("meshes", [])):
-        if "stiffness_harmonics" in mesh:
+        if isinstance(mesh.get("stiffness_harmonics"), list):
             mesh["stiffness_harmonics"] = v.numbers(f"{prefix}.meshes[{i}].stiffness_harmonics",
                                                     mesh["stiffness_harmonics"])
     train = build_train(prefix, out)
