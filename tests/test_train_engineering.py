@@ -55,3 +55,15 @@ def test_dynamic_factor_of_a_harmonic_balance_solution():
     near = eng.engineering_row(hb.solve(0.8, x0=low.x).coefficients(), 0.8, p)
     assert near["dynamic_factor1"] > row["dynamic_factor1"] and near["dte1_um"] > row["dte1_um"]
     assert set(row) == {"input_rpm", "f_mesh1_Hz", "F1_peak_N", "dynamic_factor1", "dte1_um"}
+
+
+def test_branch_columns_of_a_continuation():
+    from gearhbm.numerics.continuation import ContinuationOptions, continuation
+    p = trains.paper_train().to_model()
+    hb = HarmonicBalance(GearTrainModel(p), harmonics=3, time_points=64)
+    br = continuation(hb, "Lambda", 0.3, 0.5, options=ContinuationOptions(ds=0.05, ds_max=0.1))
+    cols = eng.branch_columns(br, p)
+    assert set(cols) >= {"input_rpm", "F1_peak_N", "F2_peak_N", "dynamic_factor2", "dte2_um", "f_mesh2_Hz"}
+    assert len(cols["input_rpm"]) == len(br)
+    assert np.all(cols["dynamic_factor1"] >= 1.0) and np.all(cols["dynamic_factor2"] >= 1.0)
+    assert np.allclose(cols["f_mesh1_Hz"], br.param * p.meta["omega_c"] / (2 * np.pi), rtol=1e-14)

@@ -148,3 +148,20 @@ def engineering_row(coefficients, Lambda: float, params, divisor: int = 1, Q: in
         row[f"dynamic_factor{m}"] = float(factor[i])
         row[f"dte{m}_um"] = float(dte[i])
     return row
+
+
+def branch_columns(branch, params, Q: int = 256) -> dict:
+    """The :func:`engineering_row` columns of every point of a Lambda branch, as arrays.
+
+    ``params`` is the model the branch was computed with (its scales and stiffness harmonics);
+    only a continuation in Lambda has one model for every point, so other parameters are refused.
+    """
+    if branch.parameter not in ("Lambda", "Omega"):
+        raise ArgumentError("branch.parameter", branch.parameter, "Lambda (the model changes along a "
+                            "continuation in another parameter)")
+    divisor = int(branch.ratio_den) * int(branch.period_multiple)
+    rows = [engineering_row(c, float(lam), params, divisor, Q)
+            for c, lam in zip(branch.coefficients(), branch.param)]
+    if not rows:
+        return {}
+    return {k: np.array([r[k] for r in rows]) for k in rows[0]}
