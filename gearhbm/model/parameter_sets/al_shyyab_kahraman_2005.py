@@ -4,6 +4,12 @@ Base radii r1..r4 = 0.10, 0.05, 0.10, 0.05 m; inertias 0.074, 0.0046, 0.0375, 0.
 mean mesh stiffnesses 5e8 and 2.5e8 N/m; mesh damping 2721 and 1360 N s/m (zeta = 0.05 by the
 paper's pair-mass definition); T1 = 100 N m; b_c = 30 um, b1 = b2 = 1 (60 um total backlash);
 kappa = 0.3 on both meshes (contact ratio 1.7), K = 1, n = 1, Gamma = 0.
+
+``mesh_ratio`` is kept as the paper defines it, n = Z2/Z3 (Eq. 7 and the nomenclature). The
+kinematics of the train give mesh 2 at Z3/Z2 times mesh 1 when gears 2 and 3 share a shaft; the
+two agree for the paper's Z2 = Z3. The same train as a topology
+(``gearhbm.model.parameter_sets.trains.paper_train``, the ``[train]`` study section) derives
+Z3/Z2 from its tooth counts.
 """
 from gearhbm.model.gears import GearData
 
