@@ -30,7 +30,7 @@ def model_params(sec) -> ModelParams:
         try:
             p = build_train("train", sec.train).to_model(convention=sec.convention, omega_c=sec.omega_c)
         except ArgumentError as err:
-            raise renamed(err, {}, "train") from None
+            raise train_error(err, "train") from None
         if sec.dimensionless:
             p = apply_dimensionless(p, sec.dimensionless)
     else:
@@ -75,7 +75,13 @@ def build_train(prefix: str, values: dict) -> GearTrain:
             values = {**base, **values}
         return GearTrain.from_dict(values, prefix=prefix)
     except ArgumentError as err:
-        raise renamed(err, {}, prefix) from None
+        raise train_error(err, prefix) from None
+
+
+def train_error(err: ArgumentError, prefix: str) -> ConfigError:
+    """A GearTrain error under its study-file field (its fields already read ``train.meshes[2].gears``)."""
+    root = err.field.split(".")[0].split("[")[0]
+    return ConfigError(err.field if root in (prefix, "model") else f"{prefix}.{err.field}", err.value, err.valid)
 
 
 def resolve_stiffness(d: dict) -> dict:
