@@ -1,4 +1,4 @@
-"""[model] and [gears]: where the dimensionless coefficients of a study come from.
+"""[model], [gears] and [train]: where the dimensionless coefficients of a study come from.
 
 Four forms: every coefficient explicit, a named preset with dimensional ``overrides``, a
 [gears] table of dimensional data, or a [train] topology (shafts, gears, meshes); the last three
@@ -115,9 +115,8 @@ def _tables(name):
 
 _NEEDED = "a value (or preset = \"...\")"
 TRAIN = (
-    Key("preset", "string", None, "a preset topology (`al-shyyab-kahraman-2005`, `single-pair`, "
-        "`three-stage-reducer`, `three-stage-reducer-flexible`, `pinion-two-gears`); the other keys given "
-        "replace the preset's (a list such as `meshes` as a whole)", default_doc="none"),
+    Key("preset", "string", None, "a preset topology (" + ", ".join(f"`{n}`" for n in parameter_sets.available_trains())
+        + "); the other keys given replace the preset's (a list such as `meshes` as a whole)", default_doc="none"),
     Key("characteristic_length", "number", doc="b_c [m]: deflections are in units of b_c", required=_NEEDED,
         valid_doc="> 0"),
     Key("input_gear", "string", doc="the gear the input torque acts on", required=_NEEDED),
