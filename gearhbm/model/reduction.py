@@ -94,7 +94,10 @@ def reduce(train, omega_c: float | None = None) -> Reduction:
     for g, s in zip(train.output_gears, shares):
         j = top.body_of[g]
         T[j] += -s * train.input_torque * u[i_in] / u[j]   # takes the share s of the input power
-    F = np.linalg.lstsq(A.T, T, rcond=None)[0]
+    # A^T F = T: one equation per body, one of them redundant (the balanced rigid mode); the
+    # others form a square, invertible system for a tree.
+    keep = [j for j in range(n_b) if j != i_in]
+    F = np.linalg.solve(A.T[keep], T[keep])
     signs = np.array([-1.0 if (e.kind == "mesh" and F[i] < 0) else 1.0 for i, e in enumerate(top.elements)])
     A, F = A * signs[:, None], F * signs
     G = (A / M[None, :]) @ A.T
