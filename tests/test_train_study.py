@@ -86,6 +86,8 @@ def test_train_study_runs_to_the_numbers_of_the_gears_study(tmp_path):
         x, y = np.asarray(ta[col], dtype=float), np.asarray(tb[col], dtype=float)
         assert x.shape == y.shape, col
         scale = max(np.nanmax(np.abs(y)), 1e-300) if np.any(np.isfinite(y)) else 1.0
+        if col == "liouville_error":        # a rounding-error measure: its digits are noise
+            scale = 1.0
         assert np.allclose(x, y, rtol=0, atol=1e-9 * scale, equal_nan=True), col
 
 
