@@ -20,6 +20,17 @@ from the tooth counts (``gearhbm.model.kinematics``).
 
 The train must be a tree (elements = bodies - 1, connected). Every refusal is an
 :class:`~gearhbm.errors.ArgumentError` naming the field (``train.meshes[2].gears``).
+
+A single pair, reduced to the dimensionless model::
+
+    from gearhbm.model.train import Gear, GearTrain, Mesh, Shaft
+
+    pair = GearTrain(
+        gears=(Gear("pinion", 24, 6.2e-4, module=3e-3), Gear("wheel", 72, 0.05, module=3e-3)),
+        shafts=(Shaft("input", ("pinion",)), Shaft("output", ("wheel",))),
+        meshes=(Mesh(("pinion", "wheel"), 3e8, 30e-6, contact_ratio=1.65, damping_ratio=0.05),),
+        input_gear="pinion", input_torque=100.0, output_gears=("wheel",), characteristic_length=30e-6)
+    params = pair.to_model()          # ModelParams; params.meta["scales"] holds the SI scales
 """
 from __future__ import annotations
 
