@@ -196,3 +196,41 @@ def test_internal_mesh_keeps_the_sense_of_rotation():
     red = ring.reduce()
     assert red.rigid_mode[1] == pytest.approx(0.25)                  # same sense, 4:1
     assert red.static_force[0] == pytest.approx(100.0 / 0.02)
+
+
+@pytest.mark.parametrize("factory", [trains.three_stage_reducer_flexible, trains.pinion_two_gears])
+def test_reduced_equations_are_the_body_equations(factory):
+    """Integrate M theta'' = T - A^T F(A theta, A theta') of the bodies and the reduced
+    z'' + G F(z, z') = A M^-1 T from the same state: z = A theta throughout (dead zones, a
+    time-varying mesh stiffness and a flexible shaft included)."""
+    from scipy.integrate import solve_ivp
+    red = factory().reduce()
+    A, M, T, k, c, b = red.A, red.inertia, red.torque, red.stiffness, red.damping, red.backlash
+    mesh = np.array([e == "mesh" for e in red.elements])
+    w = 0.7 * red.omega_c
+
+    def force(z, dz, t):
+        g = np.where(mesh, np.maximum(z - b, 0) + np.minimum(z + b, 0), z)
+        kappa = np.where(mesh, 1 + 0.3 * np.cos(w * t * np.arange(1, len(z) + 1)), 1.0)
+        return k * kappa * g + c * dz
+
+    n = M.size
+
+    def bodies(t, y):
+        th, om = y[:n], y[n:]
+        return np.concatenate([om, (T - A.T @ force(A @ th, A @ om, t)) / M])
+
+    G, rhs = (A / M) @ A.T, A @ (T / M)
+
+    def reduced(t, y):
+        z, dz = y[: len(k)], y[len(k):]
+        return np.concatenate([dz, rhs - G @ force(z, dz, t)])
+
+    rng = np.random.default_rng(1)
+    th0, om0 = rng.normal(size=n) * 1e-5, rng.normal(size=n) * 0.1
+    times = np.linspace(0, 40 / red.omega_c, 9)
+    opts = dict(method="DOP853", rtol=1e-11, atol=1e-15, t_eval=times)
+    yb = solve_ivp(bodies, times[[0, -1]], np.concatenate([th0, om0]), **opts).y
+    yr = solve_ivp(reduced, times[[0, -1]], np.concatenate([A @ th0, A @ om0]), **opts).y
+    z_bodies = A @ yb[:n]
+    assert np.max(np.abs(z_bodies - yr[: len(k)])) < 1e-7 * np.max(np.abs(yr[: len(k)]))
