@@ -15,8 +15,9 @@ Exit codes: 0 success, 1 a stage failed or verification found differences, 2 inv
 another run holds, see ``.gearhbm.lock``, or that cannot be written into), 130 interrupted by
 Ctrl-C (SIGINT), 143 stopped by SIGTERM (the same clean stop: finished work kept, the manifest
 says "interrupted", workers stopped), 3 a single-case run whose branch ended early (max_steps,
-step_too_small, left_range: the files are written, the stage is complete, but the branch does
-not reach the end of the continuation range), 4 stopped at the time limit (``--max-wall-time``
+step_too_small, left_range, closed_loop: the files are written and final, the manifest's hbm
+stage has status "ended_early" with the reason and the last parameter value, but the branch
+does not reach the end of the continuation range), 4 stopped at the time limit (``--max-wall-time``
 or ``[run] max_wall_time``: the same clean stop as Ctrl-C, the manifest says "time_limit"; a
 rerun resumes).
 """
@@ -36,7 +37,7 @@ from gearhbm.version import __version__
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
 EXIT_ENDED_EARLY = 3
 EXIT_TIME_LIMIT = 4
-ENDED_EARLY = ("max_steps", "step_too_small", "left_range")      # branch statuses short of the range
+ENDED_EARLY = ("max_steps", "step_too_small", "left_range", "closed_loop")   # branch statuses short of the range
 
 
 def _err(msg: str) -> None:
@@ -144,11 +145,24 @@ def _cmd_run(args) -> int:
         _err(f"stage(s) {', '.join(failed)} failed; details in {Path(args.directory) / MANIFEST}")
         return EXIT_FAILED
     hbm = manifest["stages"].get("hbm") or {}
-    ended = (hbm.get("info") or {}).get("result_status")
-    if ended in ENDED_EARLY and not any(k.startswith("case:") for k in manifest["stages"]):
-        _err(f"the branch ended early ({ended}: {(hbm.get('info') or {}).get('message') or 'see the manifest'}); "
+    info = hbm.get("info") or {}
+    ended = info.get("result_status")
+    if (hbm.get("status") == "ended_early" or ended in ENDED_EARLY) \
+            and not any(k.startswith("case:") for k in manifest["stages"]):
+        early = info.get("ended_early")
+        if isinstance(early, dict) and {"reached", "covered", "stop"} <= set(early):
+            where = (f", last point at {early['reached']:.6g}, {100 * early['covered']:.0f} % of the range "
+                     f"to {early['stop']:g} covered")
+        else:
+            where = ""
+        _err(f"the branch ended early ({ended}{where}: {info.get('message') or 'see the manifest'}); "
              "results written")
         return EXIT_ENDED_EARLY
+    short = [k.split(":", 1)[1] for k, v in manifest["stages"].items() if k.startswith("case:")
+             and ((v.get("info") or {}).get("hbm") or {}).get("ended_early")]
+    if short:
+        sys.stderr.write(f"gearhbm: warning: the branch of case(s) {', '.join(short)} ended early "
+                         "(hbm info ended_early in the manifest says where and why)\n")
     return EXIT_OK
 
 

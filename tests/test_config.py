@@ -193,7 +193,7 @@ BAD = [
     (with_(ONE_MESH, "[study]\nname = 3\n"), "study.name", "a string"),
     ("hbm = 3\n" + ONE_MESH, "hbm", "a table"),
     # ranges
-    (ONE_MESH.replace("stop = 1.5", "stop = 0.5"), "continuation.stop", "> 0.5"),
+    (ONE_MESH.replace("stop = 1.5", "stop = 0.5"), "continuation.stop", "different from start = 0.5"),
     (ONE_MESH.replace("start = 0.5", "start = 0.0"), "continuation.start", "> 0"),
     (ONE_MESH.replace("start = 0.5", "start = inf"), "continuation.start", "finite"),
     (ONE_MESH.replace("start = 0.5\n", ""), "continuation.start", "required"),

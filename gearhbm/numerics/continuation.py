@@ -38,10 +38,12 @@ from gearhbm.errors import ArgumentError, ContinuationError, ConvergenceError
 from gearhbm.numerics.correctors import BorderedSystem, land, make_corrector, unit_tangent_of
 from gearhbm.numerics.hbm import HarmonicBalance
 from gearhbm.numerics.special_points import BranchRecorder
+from gearhbm.numerics.start_guess import ni_guess
 from gearhbm.results.records import Branch
 from gearhbm.results.status import Status
 
 CORRECTORS = ("newton", "rootfinder", "ipopt")
+START_FROM = ("static", "ni")
 # Acceptance of a corrected point: within MAX_CORRECTION * ds of its predictor (a corrector that
 # lands farther has left the branch for another intersection of the arclength plane; Newton
 # stays below 1.0 on the Fig. 2 branch). Consecutive points are then at most sqrt(1 + 2^2) ds
@@ -67,6 +69,11 @@ class ContinuationOptions:
         (benchmarks/README.md).
     locate : refine special points (regula falsi) instead of only bracketing them.
     locate_tol : width of the final bracket on the arclength (so x is located too, not only lam).
+    reversal : how far the branch may run back past its start before it ends with status
+        ``left_range``, as a fraction of the range |stop - start| (as NLvib's reversal
+        allowance). 0 (the default): the branch ends at its first step behind the start. With
+        a positive allowance a branch that starts on an overhang (its start lies between two
+        folds) can turn back below the start and come forward again past the fold.
     """
 
     ds: float = 0.01
@@ -81,6 +88,7 @@ class ContinuationOptions:
     corrector: str = "newton"
     locate: bool = True
     locate_tol: float = 1e-7
+    reversal: float = 0.0
 
     def __post_init__(self):
         def num(name, v, lo, hi=math.inf, incl=False):
@@ -93,6 +101,7 @@ class ContinuationOptions:
         num("tol", self.tol, 0.0, 1e-3)
         num("max_angle", self.max_angle, 0.0, 90.0)
         num("locate_tol", self.locate_tol, 0.0, 1.0)
+        num("reversal", self.reversal, 0.0, 1.0, incl=True)
         for name in ("max_steps", "max_newton", "newton_fast", "newton_slow"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -112,7 +121,7 @@ class ContinuationInterrupted(KeyboardInterrupt):
 def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 0.2,
                  stop: float = 2.6, *, options: ContinuationOptions | None = None,
                  stability=None, P0=None, x0=None, Lambda: float | None = None,
-                 tangent=None, progress=None) -> Branch:
+                 tangent=None, progress=None, start_from: str = "static", ni_options=None) -> Branch:
     """Follow a branch of periodic solutions from ``start`` to ``stop`` in ``parameter``.
 
     Parameters
@@ -121,14 +130,27 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
     parameter : "Lambda" or any name of the model's parameter vector or its aliases
         (kappa, phase, b, damping_scale, load_scale, W12, f1, ...).
     start, stop : parameter range; the branch starts at ``start`` and ends when it crosses ``stop``
-        (or leaves the range backwards, or a limit is hit: see ``Branch.status``).
+        (or leaves the range backwards, or a limit is hit: see ``Branch.status``). ``start > stop``
+        runs downward from ``start``.
     stability : FloquetOptions or None (no stability).
     P0 : parameter vector for the other parameters (default: the model's, at ``Lambda``).
-    x0 : starting coefficients (default: static equilibrium).
+    x0 : starting coefficients (default: as ``start_from`` says).
     Lambda : the fixed mesh frequency when ``parameter`` is not Lambda.
     tangent : initial direction in (x, lam) space (length n + 1) instead of "increasing lam";
         branch switching starts on the old branch's solution with the new branch's direction.
     progress : callable(value, npoints) called after every accepted step.
+    start_from : "static" (the static equilibrium, the default) or "ni": the Fourier coefficients
+        of the steady state that numerical integration from rest reaches at ``start``
+        (:func:`gearhbm.numerics.start_guess.ni_guess`), so the branch is the one a test rig
+        meets there. Only for the mesh frequency as parameter, and not with ``x0``.
+    ni_options : IntegrationOptions of that integration (default: IntegrationOptions()).
+
+    Returns
+    -------
+    Branch
+        ``meta["start"]`` says how the branch was started: ``from`` ("static", "ni" or "x0"),
+        ``guess_residual`` (|r|_inf of the initial guess) and ``residual`` (of the converged
+        first point); for "ni" also ``ni_period`` and ``ni_rms``.
     """
     opts = options or ContinuationOptions()
     for name, v in (("start", start), ("stop", stop)):
@@ -145,6 +167,10 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
     system = BorderedSystem(hb, base, direction)
     if parameter in ("Lambda", "Omega") and not (start > 0 and stop > 0):
         raise ArgumentError("start", start, "Lambda > 0 at both ends of the range")
+    if start_from not in START_FROM:
+        raise ArgumentError("start_from", start_from, f"one of {START_FROM}")
+    if start_from == "ni" and x0 is not None:
+        raise ArgumentError("start_from", start_from, '"static" when x0 is given (x0 is the start)')
 
     floq = None
     if stability is not None:
@@ -152,9 +178,17 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
         floq = Floquet(model, hb.R, period_multiple=hb.m, options=stability)
 
     t0 = time.perf_counter()
-    sol = hb.solve(P=system.P(start), x0=x0, tol=opts.tol, on_failure="record")
+    origin = {"from": "x0" if x0 is not None else start_from}
+    if start_from == "ni":
+        x0, found = ni_guess(hb, system.P(start), ni_options)
+        origin.update(found)
+    P_start = system.P(start)
+    guess = hb.initial_guess(P_start) if x0 is None else np.asarray(x0, dtype=float)
+    origin["guess_residual"] = float(np.max(np.abs(hb.residual(guess, P_start))))
+    sol = hb.solve(P=P_start, x0=x0, tol=opts.tol, on_failure="record")
     if not sol.success:
         raise ContinuationError(f"no starting solution at {parameter} = {start}: {sol.message}")
+    origin["residual"] = float(sol.residual_norm)
     y = np.concatenate([sol.x, [start]])
     sgn = 1.0 if stop > start else -1.0
     r, J = system.eval(y)
@@ -225,9 +259,11 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
                 message = f"the branch closed on itself after {rows.n} points (a loop or an isola)"
                 break
             # Behind the start: with the default tangent the branch turned back; with a given
-            # tangent (branch switching) it may go either way, so allow one range length.
+            # tangent (branch switching) it may go either way, so allow one range length; the
+            # reversal allowance lets it dip back by that fraction of the range.
             behind = 1e-6 * max(1.0, abs(start)) if tangent is None else abs(stop - start)
-            if (y[-1] - start) * sgn < -behind:
+            behind = max(behind, opts.reversal * abs(stop - start))
+            if (y[-1] - start) * sgn < -behind or (parameter in ("Lambda", "Omega") and not y[-1] > 0):
                 status, message = Status.LEFT_RANGE, f"branch turned back past start at {parameter} = {y[-1]:.6g}"
                 break
             if nit <= opts.newton_fast:
@@ -246,6 +282,7 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
         br = rows.branch(parameter, special, Status.INTERRUPTED, "interrupted while computing stability", t0)
         raise ContinuationInterrupted(br) from None
     branch = rows.branch(parameter, special, status, message, t0)
+    branch.meta["start"] = origin
     check_spacing(branch, first=0 if tangent is None else 1)
     return branch
 

@@ -78,9 +78,15 @@ def plot_branch(branch, y: str = "p1_rms", x: str | None = None, ax=None, rms_ha
 
 
 def plot_branch_end(x: float, y: float, status: str, ax=None, labels: bool = True):
-    """The cross that marks where a branch stopped before the end of its range (max_steps, ...)."""
+    """The cross that marks where a branch stopped before the end of its range (max_steps, ...).
+
+    Beside it a short label says why and at which parameter value ("ended: step_too_small at
+    0.532"), so the figure shows where the branch stops being computed, not where it ends.
+    """
     ax = current_axes(ax)
     ax.plot([x], [y], **ENDED_EARLY_STYLE, label=f"branch ended early ({status})" if labels else None)
+    ax.annotate(f"ended: {status} at {x:.4g}", (x, y), xytext=(4, 4), textcoords="offset points",
+                fontsize=6, color="k", zorder=ENDED_EARLY_STYLE["zorder"])
     return ax
 
 

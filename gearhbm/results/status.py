@@ -21,6 +21,10 @@ class Status(str, Enum):
     LEFT_RANGE = "left_range"        # continuation turned back past its start
     NOT_CONVERGED = "not_converged"  # a corrector or integrator missed its tolerance
     TIME_LIMIT = "time_limit"
+    # A study stage whose branch stopped before the end of its range (the branch's own status,
+    # max_steps, step_too_small, left_range or closed_loop, says why): its files are written and
+    # a rerun gives the same, but the range is not covered.
+    ENDED_EARLY = "ended_early"
 
     def __str__(self) -> str:
         return self.value

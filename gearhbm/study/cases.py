@@ -79,16 +79,19 @@ def draw_case_figures(cfg, directory: Path, stages: dict) -> list[str]:
     """One overlaid figure per [figures] kind, a curve family per finished case."""
     families = []
     for c in cfg.cases:
-        if (stages.get(c.stage) or {}).get("status") not in ("completed", "skipped"):
+        entry = stages.get(c.stage) or {}
+        if entry.get("status") not in OK:
             continue
         res = directory / c.folder
         sweeps = [(d, read_csv(res / f"sweep_{d}.csv")) for d in ("up", "down") if (res / f"sweep_{d}.csv").is_file()]
+        # the branch's status puts a cross where a branch that ended early stopped
+        status = ((entry.get("info") or {}).get("hbm") or {}).get("result_status")
         families.append({"label": c.label, "branch": read_csv(res / "branch.csv"),
-                         "special": read_csv(res / "special_points.csv"), "sweeps": sweeps})
+                         "special": read_csv(res / "special_points.csv"), "sweeps": sweeps, "status": status})
     if not families:
         return []
     cont = cfg.continuation
-    xlim = (cont.start, cont.stop)
+    xlim = (min(cont.start, cont.stop), max(cont.start, cont.stop))
     figs = plotting.case_figures(cfg.figures.kinds, families, n_mesh=cfg.params().n_mesh,
                                  parameter=cont.parameter, rms_harmonics=cfg.hbm.rms_harmonics,
                                  harmonics=cfg.hbm.harmonics, xlim=xlim, title=cfg.study.name,

@@ -416,7 +416,7 @@ def _record(fut, t, directory, stages, failed, counter, progress) -> None:
     rec.pop("files", None)          # written and recorded: the bytes need not stay in memory
     if rec.get("worker"):
         entry["worker"] = rec["worker"]
-    if rec["status"] != "completed":
+    if rec["status"] not in ("completed", "ended_early"):      # ended_early: final files, range short
         entry["error"] = f"the solver ended with status {rec['status']}"
         failed.append(t.stage)
     log(f"{t.stage}: {rec['status']} in {rec['wall_time_s']:.1f} s {counter.tick()}", progress)

@@ -28,7 +28,8 @@ from gearhbm.version import __version__
 
 MANIFEST = "manifest.json"
 MANIFEST_VERSION = 1
-OK = (Status.COMPLETED, Status.SKIPPED)        # a stage whose files can be used
+# A stage whose files can be used (ended_early: a branch short of its range, final all the same).
+OK = (Status.COMPLETED, Status.SKIPPED, Status.ENDED_EARLY)
 
 
 class StudyError(GearHBMError, RuntimeError):

@@ -283,9 +283,10 @@ def _run_stage(stage, ctx, old_stages, writer, force) -> list[str]:
         writer.save()
         log(f"{name}: FAILED after {entry['wall_time_s']:.1f} s: {stage.describe(out.info)}", progress)
         return [name]
-    entry["status"] = Status.COMPLETED
+    # ended_early: a branch short of its range (final files, not rerun; the stage says so).
+    entry["status"] = Status.ENDED_EARLY if status == Status.ENDED_EARLY else Status.COMPLETED
     writer.save()
-    log(f"{name}: done in {entry['wall_time_s']:.1f} s: {stage.describe(out.info)}", progress)
+    log(f"{name}: {'ended early' if status == Status.ENDED_EARLY else 'done'} in {entry['wall_time_s']:.1f} s: {stage.describe(out.info)}", progress)
     return []
 
 

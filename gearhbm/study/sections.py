@@ -1,5 +1,6 @@
-"""The computation sections of a study file: [study], [hbm], [continuation], [stability], [ni],
-[figures], [verification] and [subharmonics]. Each declares its keys once (``gearhbm.study.schema``).
+"""The computation sections of a study file: [study], [hbm], [stability], [ni], [figures],
+[verification] and [subharmonics] ([continuation] is in ``gearhbm.study.continuation_section``).
+Each declares its keys once (``gearhbm.study.schema``).
 
 The option keys of [continuation], [stability] and [ni] are the fields of ContinuationOptions,
 FloquetOptions and IntegrationOptions: the library class is the one source of names, defaults
@@ -7,18 +8,17 @@ and ranges; the declarations here add the doc text of the study-file reference.
 """
 from __future__ import annotations
 
-import re
 from dataclasses import field
 
 import numpy as np
 
 from gearhbm import validation as v
 from gearhbm.errors import ArgumentError, ConfigError
-from gearhbm.numerics.continuation import ContinuationOptions
 from gearhbm.numerics.floquet import FloquetOptions
 from gearhbm.numerics.hbm import AFT_RULES, check_aft
 from gearhbm.numerics.integrate import IntegrationOptions
 from gearhbm.study import resources as res
+from gearhbm.study.continuation_section import LAMBDA_NAMES, ContinuationSection
 from gearhbm.study.schema import Key, build_options, in_section, keys_to_dict, option_keys, parse_keys, section
 
 STUDY_KINDS = ("single", "cases", "bifurcation")
@@ -26,7 +26,6 @@ FIGURE_KINDS = ("rms", "mean", "harmonics")
 FIGURE_IDS = ("rms", "mean", "harmonics_p1", "harmonics_p2", "bifurcation")
 FIGURE_FORMATS = ("png", "pdf", "svg")
 SWEEPS = ("up", "down", "both")
-LAMBDA_NAMES = ("Lambda", "Omega")
 
 
 @section("study", (
@@ -82,82 +81,6 @@ class HbmSection:
     def to_dict(self) -> dict:
         # aft is left out at its default, so the config hashes of older studies stay the same.
         return keys_to_dict(self.FIELDS, self)
-
-
-# The forms of a continuation parameter's name (which of them the model has is checked with it).
-PARAMETER_NAME = re.compile(r"^(Lambda|Omega|eps|phase|gamma|Gamma|mesh_phase|b|backlash|kappa|damping_scale|"
-                            r"load_scale|[WC][1-9][1-9]|[bf][1-9]|f[1-9]_[cs][1-9][0-9]*|k[1-9]_[cs][1-9][0-9]*)$")
-PARAMETER_EXAMPLES = ("Lambda", "Omega", "phase", "mesh_phase", "backlash", "kappa", "damping_scale",
-                      "load_scale", "W11", "W12", "W21", "W22", "C11", "C12", "C21", "C22", "b1", "b2", "f1", "f2")
-
-
-def _continuation_lambda(name, value, values):
-    if values["parameter"] in LAMBDA_NAMES:
-        raise ConfigError(name, value, "absent when the continuation parameter is Lambda itself")
-    return v.number(name, value, gt=0)
-
-
-CONTINUATION_OPTIONS = option_keys(ContinuationOptions, {
-    "ds": ("initial arclength step", "[`ds_min`, `ds_max`]"),
-    "ds_min": ("smallest step. Below it the branch ends with status `step_too_small` and keeps its points", "> 0"),
-    "ds_max": ("largest step", "> `ds_min`"),
-    "max_steps": ("limit on accepted steps", ">= 1"),
-    "tol": ("Newton tolerance on the scaled HB residual", "(0, 1e-3]"),
-    "max_newton": ("iterations per corrector call", ">= 1"),
-    "newton_fast": ("the step grows below this many iterations", ">= 1"),
-    "newton_slow": ("the step shrinks above this many iterations", ">= 1"),
-    "max_angle": ("largest angle (degrees) between successive tangents", "(0, 90]"),
-    "corrector": ('`"newton"` (damped Newton), `"rootfinder"` (casadi.rootfinder) or `"ipopt"` (casadi.nlpsol)',
-                  "`newton`, `rootfinder`, `ipopt`"),
-    "locate": "refine special points; false only brackets them (the point before the change, `located = 0`)",
-    "locate_tol": ("width of the final bracket, on the arclength, of a located special point", "(0, 1]")},
-    limits={"max_newton": res.max_newton_key})
-
-
-@section("continuation", (
-    Key("parameter", "string", "Lambda", "the continuation parameter: `Lambda`, `kappa`, `phase`, `b1`, `f1`, "
-        "`W12`, `C11`, `damping_scale`, `load_scale`, ...", valid_doc="`Lambda` or any model parameter"),
-    Key("start", "number", doc="start of the range", required="a number (the parameter range is required)",
-        gt=lambda d: 0 if d["parameter"] in LAMBDA_NAMES else None, valid_doc="> 0 for Lambda"),
-    Key("stop", "number", doc="end of the range", required="a number (the parameter range is required)",
-        gt=lambda d: d["start"], valid_doc="> `start`"),
-    Key("Lambda", "number", None, "the fixed mesh frequency. Required when `parameter` is not Lambda, and not "
-        "allowed when it is", parse=_continuation_lambda, valid_doc="> 0")),
-    extra=tuple(k.name for k in CONTINUATION_OPTIONS), accepted=("start", "stop", "parameter", "Lambda"))
-class ContinuationSection:
-    """[continuation]: the branch to follow and the pseudo-arclength step control.
-
-    ``options`` holds every ContinuationOptions field (defaults filled in).
-    """
-
-    options: dict = field(default_factory=dict)
-    OPTIONS = CONTINUATION_OPTIONS
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "ContinuationSection":
-        v.check_keys("continuation", d, cls.ALL_KEYS)
-        for key in cls.FIELDS:              # the range first, before the parameter's name
-            if key.required is not None and key.name not in d:
-                raise ConfigError(f"continuation.{key.name}", None, key.required)
-        own = {k: x for k, x in d.items() if k in cls.KEYS}
-        values = parse_keys("continuation", cls.FIELDS, own, check=False)
-        if not PARAMETER_NAME.match(values["parameter"]):
-            raise ConfigError("continuation.parameter", values["parameter"], "a model parameter name such as "
-                              "Lambda, kappa, phase, b1, f1, W12, C11, damping_scale, load_scale"
-                              + v.suggest(values["parameter"], PARAMETER_EXAMPLES))
-        if values["parameter"] not in LAMBDA_NAMES and values["Lambda"] is None:
-            raise ConfigError("continuation.Lambda", None,
-                              f"a mesh frequency > 0 (fixed while {values['parameter']} is continued)")
-        opts = build_options("continuation", ContinuationOptions, cls.OPTIONS,
-                             {k: x for k, x in d.items() if k not in cls.KEYS})
-        return cls(**values, options=opts)
-
-    def to_dict(self) -> dict:
-        return {**keys_to_dict(self.FIELDS, self), **self.options}
-
-    def make_options(self) -> ContinuationOptions:
-        """The ContinuationOptions of this section."""
-        return ContinuationOptions(**self.options)
 
 
 STABILITY_OPTIONS = option_keys(FloquetOptions, {
@@ -230,8 +153,8 @@ def _ni_step(name, value, values):
     Key("sweep", "string", "both", "sweep directions (`results/sweep_up.csv`, `results/sweep_down.csv`)",
         choices=SWEEPS),
     Key("start", "number", None, "lowest Lambda. Required when the continuation parameter is not Lambda", gt=0,
-        default_doc="`continuation.start`"),
-    Key("stop", "number", None, "highest Lambda", gt=lambda d: d["start"], default_doc="`continuation.stop`",
+        default_doc="the low end of the continuation range"),
+    Key("stop", "number", None, "highest Lambda", gt=lambda d: d["start"], default_doc="its high end",
         valid_doc="> `start`"),
     Key("step", "number", 0.01, "grid spacing. The grid holds both ends, `round((stop - start) / step) + 1` "
         "points", parse=_ni_step, valid_doc="> 0"),
@@ -254,7 +177,8 @@ class NiSection:
             raise ConfigError("ni.start", d.get("start"), "a Lambda range (ni.start and ni.stop): "
                               "the sweeps are in Lambda, the continuation is not")
         values = parse_keys("ni", cls.FIELDS, {k: x for k, x in d.items() if k in cls.KEYS},
-                            {"start": cont.start, "stop": cont.stop}, check=False)
+                            {"start": min(cont.start, cont.stop), "stop": max(cont.start, cont.stop)},
+                            check=False)
         opts = build_options("ni", IntegrationOptions, cls.OPTIONS,
                              {k: x for k, x in d.items() if k not in cls.KEYS},
                              overrides={"rms_harmonics": hbm.rms_harmonics})

@@ -23,6 +23,9 @@ from gearhbm.study.manifest import digests, finished_inputs
 from gearhbm.study.stages.base import Context, Stage
 from gearhbm.study.stages.percase import BASIC, PER_CASE
 
+# Per-case stage results the next stages may use (ended_early: a branch short of its range).
+USABLE = (Status.COMPLETED, Status.ENDED_EARLY)
+
 
 def case_stages(cfg) -> list:
     """The per-case stages a case's config enables, in order."""
@@ -52,15 +55,15 @@ def compute_into(d: Path, config: dict, folder: str, name: str, label: str, conf
     info, outputs, status = {}, [], Status.COMPLETED
     done: dict = {}
     for stage in case_stages(cfg):
-        if any(n not in done or done[n]["status"] != Status.COMPLETED for n in stage.needs):
+        if any(n not in done or done[n]["status"] not in USABLE for n in stage.needs):
             continue
         inputs = finished_inputs(done, *stage.reads) if stage.reads[0] else {}
         out = stage.run(Context(cfg, d, progress=False, sub=folder, inputs=inputs))
         info[stage.name] = out.info
         outputs += out.outputs
         done[stage.name] = {"status": out.status, "outputs": digests(d, out.outputs)}
-        if out.status != Status.COMPLETED:
-            status = out.status
+        if out.status != Status.COMPLETED and status in USABLE:
+            status = out.status         # the first stage that fell short (ended_early) or failed
     rel = f"{folder}/case.json"
     write_json(d / rel, {"name": name, "label": label, "config_hash": config_hash, "config": config})
     outputs.append(rel)

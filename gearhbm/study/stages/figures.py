@@ -48,14 +48,17 @@ def draw_single(ctx) -> Outcome:
     sweeps = [(d, read_csv(directory / RESULTS / f"sweep_{d}.csv")) for d in ("up", "down")
               if f"{RESULTS}/sweep_{d}.csv" in inputs]
     c = cfg.continuation
-    xlim = (c.start, c.stop)
+    xlim = (min(c.start, c.stop), max(c.start, c.stop))       # a downward branch: the same axis
     if c.parameter not in ("Lambda", "Omega") and branch is None:
         xlim = None
+    # how the branch ended: a cross and a label where a branch short of its range stopped
+    status = ((ctx.stages.get("hbm") or {}).get("info") or {}).get("result_status") if branch is not None else None
     figs = plotting.study_figures(f.kinds, branch=branch, special=special, sweeps=sweeps,
                                   n_mesh=cfg.params().n_mesh,
                                   parameter=c.parameter if branch is not None else "Lambda",
                                   rms_harmonics=cfg.hbm.rms_harmonics, harmonics=cfg.hbm.harmonics,
-                                  xlim=xlim, title=cfg.study.name, max_markers=f.ni_markers or None)
+                                  xlim=xlim, title=cfg.study.name, max_markers=f.ni_markers or None,
+                                  status=status)
     outputs = []
     for fid, fig in figs.items():
         rel = f"{FIGURES}/{f.file_name(fid)}"

@@ -7,7 +7,7 @@ from gearhbm.errors import ArgumentError
 from gearhbm.io import write_csv, write_rows_csv
 import gearhbm.numerics.continuation as continuation_module
 from gearhbm.numerics.hbm import HarmonicBalance
-from gearhbm.progress import Progress
+from gearhbm.progress import Progress, log
 from gearhbm.results.records import Branch
 from gearhbm.results.status import Status
 from gearhbm.study.config import build_model
@@ -37,7 +37,30 @@ def continuation_kwargs(cfg) -> dict:
                   stability=cfg.stability.make_options())
     if c.Lambda is not None:
         kwargs["Lambda"] = c.Lambda
+    if c.start_from != "static":
+        kwargs["start_from"] = c.start_from
     return kwargs
+
+
+def ended_early_info(branch: Branch, start: float, stop: float) -> dict | None:
+    """How a branch fell short of its range (None when it reached ``stop``).
+
+    ``reason``: the branch's status (max_steps, step_too_small, left_range, closed_loop);
+    ``reached``: the parameter of its last point; ``farthest``: the parameter nearest ``stop``
+    it got to; ``covered``: the fraction of the range start..stop up to ``farthest``.
+    """
+    if branch.status == Status.COMPLETED or not len(branch):
+        return None
+    sgn = 1.0 if stop > start else -1.0
+    farthest = float(start + sgn * max(0.0, float(np.max(sgn * (np.asarray(branch.param) - start)))))
+    return {"reason": str(branch.status), "message": branch.message, "reached": float(branch.param[-1]),
+            "farthest": farthest, "stop": float(stop), "covered": abs(farthest - start) / abs(stop - start)}
+
+
+def ended_early_line(parameter: str, early: dict) -> str:
+    """The one stderr line of a branch that ended before the end of its range."""
+    return (f"the branch ended early ({early['reason']}) at {parameter} = {early['reached']:.6g}, "
+            f"{100 * early['covered']:.0f} % of the range to {early['stop']:g}: {early['message']}")
 
 
 def special_header(parameter: str, n_mesh: int) -> list[str]:
@@ -72,8 +95,18 @@ def run(ctx) -> Outcome:
         info["unstable_points"] = int(np.sum(np.asarray(branch.stable) == 0))
     if branch.liouville_error is not None and len(branch):
         info["max_liouville_error"] = float(np.nanmax(branch.liouville_error))
-    # A branch that ends early (step_too_small, max_steps, left_range) is a result of its config:
-    # a rerun gives the same, so the stage is complete; info says how the branch ended.
+    if "start" in branch.meta:
+        info["start"] = branch.meta["start"]
+    # A branch that ends early (step_too_small, max_steps, left_range, closed_loop) is a result of
+    # its config: a rerun gives the same, so the stage's files are final (it is not rerun), but its
+    # status says that the range is not covered, and why, here and on stderr.
+    early = ended_early_info(branch, c.start, c.stop) if status == Status.COMPLETED else None
+    if early is not None:
+        info["ended_early"] = early
+        status = Status.ENDED_EARLY
+        where = "hbm" if sub == "results" else f"hbm, {sub.split('/')[-1]}"
+        # with progress on; quiet, the CLI's last line says it (gearhbm run exits 3)
+        log(f"gearhbm: warning: {where}: " + ended_early_line(c.parameter, early), ctx.progress)
     return Outcome(info, [f"{sub}/{f}" for f in FILES], status, branch)
 
 
