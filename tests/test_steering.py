@@ -289,3 +289,6 @@ continuation.max_steps = 3
     assert st["case:short"]["info"]["hbm"]["ended_early"]["reason"] == "max_steps"
     assert "case(s) short ended early" in err
     assert st["figures"]["status"] == "completed" and (d / "figures" / "rms.png").is_file()
+    rows = (d / "results" / "summary.csv").read_text().splitlines()
+    short = next(r for r in rows if r.startswith("short,"))
+    assert ",ended_early,max_steps," in short

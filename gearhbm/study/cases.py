@@ -46,7 +46,9 @@ class SummaryTable:
         e = self.stages.get(case.stage) or {}
         st = e.get("status") or "pending"
         hbm = (e.get("info") or {}).get("hbm") or {}
-        row = {"name": case.name, **axis_values(case), "status": "completed" if st in OK else st,
+        # skipped reads as completed; ended_early (a branch short of its range) stays as it is
+        status = st if st == "ended_early" or st not in OK else "completed"
+        row = {"name": case.name, **axis_values(case), "status": status,
                "solver_status": hbm.get("result_status", ""),
                "message": hbm.get("message", "") if st in OK else e.get("error", "")}
         if st in OK:
@@ -107,7 +109,7 @@ def draw_case_figures(cfg, directory: Path, stages: dict) -> list[str]:
 def draw_maps(cfg, directory: Path, rows: list[dict]) -> list[str]:
     """Heat maps of the [maps] quantities over (x, y), and the stability chart over (Lambda, chart)."""
     mp, fmt, dpi = cfg.maps, cfg.figures.format, cfg.figures.dpi
-    done = [r for r in rows if r["status"] == "completed"]
+    done = [r for r in rows if r["status"] in ("completed", "ended_early")]
     figs = {}
     if mp.x is not None and done:
         design = (mp.design[mp.x], mp.design[mp.y]) if mp.x in mp.design and mp.y in mp.design else None
