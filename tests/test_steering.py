@@ -292,3 +292,10 @@ continuation.max_steps = 3
     rows = (d / "results" / "summary.csv").read_text().splitlines()
     short = next(r for r in rows if r.startswith("short,"))
     assert ",ended_early,max_steps," in short
+
+
+def test_start_from_ni_refuses_a_motion_of_another_period():
+    from gearhbm.errors import ContinuationError
+    model = GearTrainModel(load_parameter_set("al-shyyab-kahraman-2005").replace(mesh_ratio=as_fraction("n", "3/2")))
+    with pytest.raises(ContinuationError, match="NI period 2 at Lambda = 2.6.*period-1"):
+        continuation(HarmonicBalance(model, harmonics=3, time_points=256), "Lambda", 2.6, 0.2, start_from="ni")

@@ -265,6 +265,8 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
             behind = max(behind, opts.reversal * abs(stop - start))
             if (y[-1] - start) * sgn < -behind or (parameter in ("Lambda", "Omega") and not y[-1] > 0):
                 status, message = Status.LEFT_RANGE, f"branch turned back past start at {parameter} = {y[-1]:.6g}"
+                if opts.reversal > 0:
+                    message += f" (beyond the reversal allowance of {opts.reversal:g} of the range)"
                 break
             if nit <= opts.newton_fast:
                 ds = min(ds * 1.5, opts.ds_max)
