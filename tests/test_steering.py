@@ -243,7 +243,7 @@ stop = 2.6
 start_from = "ni"
 
 [stability]
-enabled = false
+method = "rk4"
 
 [figures]
 enabled = false
@@ -256,6 +256,7 @@ def test_mesh_ratio_three_halves_covers_its_whole_range_from_a_study_file(tmp_pa
     hbm = manifest(d)["stages"]["hbm"]
     assert hbm["status"] == "completed" and hbm["info"]["result_status"] == "completed"
     assert hbm["info"]["start"]["from"] == "ni" and hbm["info"]["start"]["ni_period"] == 1
+    assert hbm["info"]["max_liouville_error"] < 1e-6 and hbm["info"]["special_points"]["period_doubling"] > 0
     lam = np.loadtxt(d / "results" / "branch.csv", delimiter=",", skiprows=1, usecols=1)
     assert lam[0] == 0.2 and lam[-1] == pytest.approx(2.6) and lam.min() >= 0.2
 
