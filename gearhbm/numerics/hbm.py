@@ -1,9 +1,11 @@
 """Multi-term harmonic balance with alternating frequency/time, built symbolically in CasADi.
 
-Unknowns: for each mesh l, the 2R+1 coefficients [a0, a1, b1, ..., aR, bR] of p_l on the common
-fundamental w0 = Lambda / (q m), where n = p/q is the reduced mesh ratio and m the period multiple
-(m = 1: period-one motions). Both meshes use the same basis: for n != 1 the coupling terms put
-harmonics of both mesh frequencies into each p_l, which the paper's Eq. 9b would drop.
+Unknowns: for each coordinate l, the 2R+1 coefficients [a0, a1, b1, ..., aR, bR] of p_l on the
+common fundamental w0 = Lambda / (q m), where q is the common denominator of the mesh ratios
+n_l (mesh l turns q n_l cycles per period) and m the period multiple (m = 1: period-one
+motions). Every coordinate uses the same basis: for n_l != 1 the coupling terms put harmonics of
+every mesh frequency into each p_l, which the paper's Eq. 9b would drop. A shaft element's
+column is linear (g = z, kappa = 1): no AFT, no dead zone, no crossing correction.
 
 Residual of mesh equation i, in the frequency domain (D the exact derivative operator, AFT for
 the nonlinear term, E the Q-point synthesis matrix, A its analysis matrix):
@@ -26,6 +28,7 @@ from gearhbm.errors import ArgumentError, ConvergenceError
 from gearhbm.model.clearance import dead_zone
 from gearhbm.model.equations import GearTrainModel
 from gearhbm.numerics.crossing import dead_zone_gaps
+from gearhbm.numerics.hb_functions import BufferedCall, EvaluationStats, HBFunctions
 from gearhbm.results.records import contact_regime, paper_rms
 from gearhbm.results.status import Status, check_on_failure
 
@@ -81,56 +84,6 @@ class PeriodicSolution:
 
     def rms(self, n_harmonics: int = 3) -> np.ndarray:
         return paper_rms(self.amplitudes(), n_harmonics)
-
-
-@dataclass(frozen=True)
-class HBFunctions:
-    """The built CasADi Functions of one harmonic-balance shape (see HarmonicBalance.functions).
-
-    residual(x, P) -> r; jacobian(x, P, dP) -> (r, J, (dr/dP) dP) by forward AD;
-    jacobian_P(x, P) -> dr/dP; jacobian_lambda(x, P) -> (r, J, dr/dLambda) in closed form;
-    symbolic: the (x, P, r) MX expressions, for building extended systems (NLP, rootfinder).
-    """
-
-    residual: ca.Function
-    jacobian: ca.Function
-    jacobian_P: ca.Function
-    jacobian_lambda: ca.Function
-    symbolic: tuple
-
-
-@dataclass
-class EvaluationStats:
-    """Evaluations made through one HarmonicBalance: what the optimizer reports as its cost.
-
-    A fused corrector step (bordered_step) counts as one Jacobian.
-    """
-
-    residual: int = 0
-    jacobian: int = 0
-
-
-class BufferedCall:
-    """Calls a CasADi Function on preallocated arrays (a FunctionBuffer).
-
-    Converting NumPy arguments to DM costs tens of microseconds per call, as much as evaluating
-    the whole residual; continuation makes thousands of calls. Not thread-safe (one per solver).
-    """
-
-    def __init__(self, f, n_in, n_out):
-        self._buf, self._eval = f.buffer()
-        self._args = [np.zeros(n) for n in n_in]
-        self._res = [np.zeros(n) for n in n_out]
-        for i, a in enumerate(self._args):
-            self._buf.set_arg(i, memoryview(a))
-        for i, r in enumerate(self._res):
-            self._buf.set_res(i, memoryview(r))
-
-    def __call__(self, *args):
-        for a, v in zip(self._args, args):
-            a[:] = np.ravel(v)
-        self._eval()
-        return [r.copy() for r in self._res]
 
 
 class HarmonicBalance:
@@ -215,18 +168,26 @@ class HarmonicBalance:
         A = ca.DM(fourier.analysis_matrix(R, Q))
         D = fourier.derivative_matrix(R)
         tau = fourier.sample_angles(Q)
-        kap = ca.horzcat(*[self._mesh_stiffness(P, l, tau) for l in range(L)])        # Q x L
+        # Which columns carry a clearance is structural: shaft columns (g = z, kappa = 1) skip
+        # the AFT, and with no shaft the expressions are those of the all-mesh train.
+        meshes = list(sh.mesh_indices)
+        Lm = len(meshes)
+        linear = Lm < L
+        kap = ca.horzcat(*[self._mesh_stiffness(P, l, tau) for l in meshes])         # Q x Lm
         F = ca.horzcat(*[self._force_coefficients(P, l) for l in range(L)])          # nc x L
         X = ca.reshape(x, nc, L)                                                     # column l: mesh l
         p = ca.mtimes(ca.DM(E), X)                                                   # Q x L samples
+        if linear:
+            p = ca.horzcat(*[p[:, l] for l in meshes]) if Lm else ca.MX(Q, 0)
+            b = ca.vertcat(*[b[l] for l in meshes]) if Lm else ca.MX(0, 1)
         B = ca.repmat(b.T, Q, 1)
         g = dead_zone(p, B, eps)
         # AD of the pointwise clearance gives g'(p) (a subgradient at eps = 0).
-        ps, Bs = ca.MX.sym("p", Q, L), ca.MX.sym("B", Q, L)
+        ps, Bs = ca.MX.sym("p", Q, Lm), ca.MX.sym("B", Q, Lm)
         es = ca.MX.sym("e") if sh.smooth else None
         gs = dead_zone(ps, Bs, es)
         slope_f = ca.Function("slope", [ps, Bs] + ([es] if sh.smooth else []),
-                              [ca.reshape(ca.diag(ca.jacobian(ca.vec(gs), ca.vec(ps))), Q, L)])
+                              [ca.reshape(ca.diag(ca.jacobian(ca.vec(gs), ca.vec(ps))), Q, Lm)])
         slope = slope_f(p, B, *([eps] if sh.smooth else []))
         if self.aft == "resolved":
             # Chord gaps of each interval [q, q+1] (cyclic): alpha corrects sample q, beta q+1.
@@ -234,7 +195,10 @@ class HarmonicBalance:
             prv = [Q - 1] + list(range(Q - 1))
             al, be, da0, da1, db0, db1 = dead_zone_gaps(p, p[nxt, :], B)
             g = g + al + be[prv, :]
-        G = ca.mtimes(A, kap * g)                                                    # nc x L
+        G = ca.mtimes(A, kap * g)                                                    # nc x Lm
+        if linear:      # shaft columns: A[1 * E x_l] = x_l exactly
+            col = {l: k for k, l in enumerate(meshes)}
+            G = ca.horzcat(*[G[:, col[l]] if l in col else X[:, l] for l in range(L)])
         k = fourier.harmonic_orders(R)
         scale = 1 / (1 + (ca.DM(k) * w0) ** 2)
         DX = ca.mtimes(ca.DM(D), X)
@@ -262,10 +226,13 @@ class HarmonicBalance:
             h = 2 * np.pi / Q
             Sp, Sm = ca.DM(fourier.shift_matrix(R, h)), ca.DM(fourier.shift_matrix(R, -h))
             ops = products(ca.horzcat(kap * (slope + da0 + db1[prv, :]), kap * da1, kap * db0[prv, :]))
-            M = ca.horzcat(*[ops[j] + ca.mtimes(ops[L + j], Sp) + ca.mtimes(ops[2 * L + j], Sm)
-                             for j in range(L)])
+            blocks = [ops[j] + ca.mtimes(ops[Lm + j], Sp) + ca.mtimes(ops[2 * Lm + j], Sm)
+                      for j in range(Lm)]
         else:
-            M = ca.horzcat(*products(kap * slope))
+            blocks = products(kap * slope)
+        if linear:      # a shaft column's block of A diag(kappa g') E is the identity
+            blocks = [blocks[col[l]] if l in col else ca.DM.eye(nc) for l in range(L)]
+        M = ca.horzcat(*blocks)
         Jx = (ca.kron(ca.DM.eye(L), w0**2 * ca.DM(D @ D)) + ca.kron(C, w0 * ca.DM(D))
               + ca.kron(W, ca.DM.ones(nc, nc)) * ca.repmat(M, L, 1))
         Jx = Jx * ca.repmat(ca.repmat(scale, L, 1), 1, self.n)
@@ -281,23 +248,25 @@ class HarmonicBalance:
     def _mesh_stiffness(self, P, mesh, tau):
         """kappa_mesh at the sample angles tau of the fundamental, as a Q x 1 expression.
 
-        Mesh 1 turns q*m fundamental cycles per period, mesh 2 p*m, shifted by Gamma; the phase is
-        folded into the coefficients so that only constant cos/sin matrices multiply symbols.
+        Mesh l turns q*n_l*m fundamental cycles per period (mesh 1: q*m), shifted by Gamma_l; the
+        phase is folded into the coefficients so that only constant cos/sin matrices multiply
+        symbols.
         """
         layout, sh = self.model.layout, self.model.shape
         K = sh.n_stiffness_harmonics
         if K == 0:
             return ca.DM.ones(len(tau), 1)
-        cyc = (self.q if mesh == 0 else sh.ratio_num) * self.m
+        cyc = sh.cycles(mesh) * self.m
         h = np.arange(1, K + 1)
         Cm = ca.DM(np.cos(np.outer(tau, h * cyc)))
         Sm = ca.DM(np.sin(np.outer(tau, h * cyc)))
         a = ca.vertcat(*[P[layout.index[f"k{mesh + 1}_c{j}"]] for j in h])
         bb = ca.vertcat(*[P[layout.index[f"k{mesh + 1}_s{j}"]] for j in h])
-        if mesh == 0:
+        iphase = layout.phase_index(mesh)
+        if iphase is None:
             alpha, beta = a, bb
         else:
-            hphi = ca.DM(h) * P[layout.index["phase"]]
+            hphi = ca.DM(h) * P[iphase]
             alpha = a * ca.cos(hphi) + bb * ca.sin(hphi)
             beta = bb * ca.cos(hphi) - a * ca.sin(hphi)
         return 1 + ca.mtimes(Cm, alpha) + ca.mtimes(Sm, beta)
@@ -403,9 +372,16 @@ class HarmonicBalance:
         ib = [self.model.layout.index[f"b{i + 1}"] for i in range(self.n_mesh)]
         B = np.asarray(Ps, dtype=float)[:, ib]
         p = X @ self._E.T                                  # (N, L, Q)
+        linear = self._linear
         if np.ptp(B, axis=0).max(initial=0.0) == 0:         # one backlash for all: one call
-            return contact_regime(p, B[0])
-        return np.array([contact_regime(pi, bi) for pi, bi in zip(p, B)])
+            return contact_regime(p, B[0], linear)
+        return np.array([contact_regime(pi, bi, linear) for pi, bi in zip(p, B)])
+
+    @property
+    def _linear(self):
+        """Per coordinate True for a shaft element (no contact regime), or None (all meshes)."""
+        sh = self.model.shape
+        return None if len(sh.mesh_indices) == sh.n_mesh else [sh.is_shaft(l) for l in range(sh.n_mesh)]
 
     def initial_guess(self, P) -> np.ndarray:
         """Static equilibrium in contact (the linear limit at low frequency)."""

@@ -31,11 +31,12 @@ def true_rms(amps: np.ndarray) -> np.ndarray:
     return np.sqrt(0.5 * np.sum(a**2, axis=-1))
 
 
-def contact_regime(p_samples: np.ndarray, backlash: np.ndarray) -> np.ndarray:
+def contact_regime(p_samples: np.ndarray, backlash: np.ndarray, linear=None) -> np.ndarray:
     """Per mesh: 0 no tooth separation, 1 single-sided impact (loss of contact only),
     2 double-sided impact (back-side contact), from time samples p of shape (..., L, Q).
 
-    The loaded flank is the side of the mean displacement.
+    The loaded flank is the side of the mean displacement. ``linear`` (optional, one bool per
+    coordinate) marks shaft elements, which have no clearance: their regime is 0.
     """
     p = np.asarray(p_samples, dtype=float)
     if p.ndim == 1:
@@ -45,7 +46,10 @@ def contact_regime(p_samples: np.ndarray, backlash: np.ndarray) -> np.ndarray:
     q = p * side
     sep = np.any(q < b, axis=-1)
     back = np.any(q < -b, axis=-1)
-    return np.where(back, 2, np.where(sep, 1, 0))
+    out = np.where(back, 2, np.where(sep, 1, 0))
+    if linear is not None:
+        out = np.where(np.asarray(linear, dtype=bool), 0, out)
+    return out
 
 
 @dataclass
