@@ -78,6 +78,13 @@ class Shape:
     def mesh_indices(self) -> tuple:
         return tuple(l for l in range(self.n_mesh) if not self.is_shaft(l))
 
+    @property
+    def linear_mask(self):
+        """Per coordinate True for a shaft element, or None when every coordinate is a mesh."""
+        if len(self.mesh_indices) == self.n_mesh:
+            return None
+        return [self.is_shaft(l) for l in range(self.n_mesh)]
+
     def cycles(self, l: int) -> int:
         """Mesh cycles of coordinate l per common period 2 pi q / Lambda: q * n_l."""
         if self.general:

@@ -372,16 +372,10 @@ class HarmonicBalance:
         ib = [self.model.layout.index[f"b{i + 1}"] for i in range(self.n_mesh)]
         B = np.asarray(Ps, dtype=float)[:, ib]
         p = X @ self._E.T                                  # (N, L, Q)
-        linear = self._linear
+        linear = self.model.shape.linear_mask
         if np.ptp(B, axis=0).max(initial=0.0) == 0:         # one backlash for all: one call
             return contact_regime(p, B[0], linear)
         return np.array([contact_regime(pi, bi, linear) for pi, bi in zip(p, B)])
-
-    @property
-    def _linear(self):
-        """Per coordinate True for a shaft element (no contact regime), or None (all meshes)."""
-        sh = self.model.shape
-        return None if len(sh.mesh_indices) == sh.n_mesh else [sh.is_shaft(l) for l in range(sh.n_mesh)]
 
     def initial_guess(self, P) -> np.ndarray:
         """Static equilibrium in contact (the linear limit at low frequency)."""

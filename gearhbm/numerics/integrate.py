@@ -327,7 +327,7 @@ def steady_state(model, Lambda: float, y0=None, options: IntegrationOptions | No
         "rms": rms,
         "amplitudes": harm,
         "coefficients": coeffs,
-        "contact": contact_regime(samples[:, :L].T, model.params.backlash),
+        "contact": contact_regime(samples[:, :L].T, model.params.backlash, model.shape.linear_mask),
         "poincare": poincare,
         "window_periods": M,
         "t": T * np.arange(M * Q) / Q,

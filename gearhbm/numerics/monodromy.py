@@ -50,20 +50,21 @@ def _mats(layout: ParameterLayout, P):
 def _kappa_coefficients(layout: ParameterLayout, P):
     """Stiffness harmonics of each mesh with the mesh phase folded in (L*K*2 column).
 
-    kappa_l = 1 + sum_h a_h cos(h th_l) + b_h sin(h th_l) with th_2 = n Lambda t + Gamma, as in
-    ``model.excitation``; writing th_2 = th0 + Gamma turns it into 1 + sum_h a'_h cos(h th0) +
+    kappa_l = 1 + sum_h a_h cos(h th_l) + b_h sin(h th_l) with th_l = n_l Lambda t + Gamma_l, as in
+    ``model.excitation``; writing th_l = th0 + Gamma_l turns it into 1 + sum_h a'_h cos(h th0) +
     b'_h sin(h th0) with (a', b') rotated by h Gamma. Then the cos/sin at every RK4 stage are
     constants (th0 is a fixed fraction of the period) and no trigonometry runs per call.
     """
     s = layout.split(P)
     out = []
     for l in range(layout.shape.n_mesh):
+        phase = s["phases"][l]
         for h in range(layout.shape.n_stiffness_harmonics):
             a, b = s["kh"][l][h]
-            if l == 0:
+            if phase is None:       # mesh 1 and shaft elements (whose stage ignores them)
                 out += [a, b]
             else:
-                c, sn = ca.cos((h + 1) * s["phase"]), ca.sin((h + 1) * s["phase"])
+                c, sn = ca.cos((h + 1) * phase), ca.sin((h + 1) * phase)
                 out += [a * c + b * sn, b * c - a * sn]
     return ca.vertcat(*out) if out else ca.SX(0, 1)
 
@@ -73,9 +74,9 @@ def _stage_table(shape: Shape, R: int, m: int, N: int, average: bool) -> np.ndar
 
     Rows: Fourier basis (2R+1) at tau = w0 t = 2 pi s, its d/dtau (2R+1), cos/sin(h th0_l) of
     every mesh and stiffness harmonic, and the half-width in tau of the window averaged over.
-    th0_1 = Lambda t = 2 pi q m s and th0_2 = n Lambda t - Gamma = 2 pi num m s (integers: exact).
+    th0_l = n_l Lambda t = 2 pi (q n_l) m s, with q n_l an integer (exact); th0_1 = 2 pi q m s.
     """
-    L, K, q = shape.n_mesh, shape.n_stiffness_harmonics, shape.ratio_den
+    L, K = shape.n_mesh, shape.n_stiffness_harmonics
     j = np.arange(2 * N)
     s = j / (2 * N)
     tau = 2 * np.pi * s
@@ -86,7 +87,7 @@ def _stage_table(shape: Shape, R: int, m: int, N: int, average: bool) -> np.ndar
         dB[:, 2 * k] = k * np.cos(k * tau)
     rows = [B.T, dB.T]
     for l in range(L):
-        mult = q * m if l == 0 else shape.ratio_num * m
+        mult = shape.cycles(l) * m
         for h in range(1, K + 1):
             th = 2 * np.pi * ((h * mult * j) % (2 * N)) / (2 * N)   # reduce first: exact period
             rows += [np.cos(th)[None], np.sin(th)[None]]
@@ -104,7 +105,7 @@ _MIN_WINDOW = 1e-6
 
 
 def _stage_function(layout: ParameterLayout, R: int, average: bool) -> ca.Function:
-    """kappa_l(t_j) * g_l'(p_l(t_j)) at one stage, from a column of the stage table.
+    """kappa_l(t_j) * g_l'(p_l(t_j)) at one stage, from a column of the stage table (1 for a shaft).
 
     ``average=False``: g' is CasADi's derivative of the model's clearance at p(t_j).
     ``average=True``: g' is replaced by its mean over the stage's window under a linear model of
@@ -121,6 +122,9 @@ def _stage_function(layout: ParameterLayout, R: int, average: bool) -> ca.Functi
     ps = ca.SX.sym("p")
     out = []
     for l in range(L):
+        if sh.is_shaft(l):          # linear element: kappa g' = 1, structurally
+            out.append(ca.SX(1))
+            continue
         xl = x[l * nc:(l + 1) * nc]
         p = ca.dot(col[:nc], xl)
         g = clearance(layout, P, ps, l)
@@ -272,8 +276,7 @@ class Kernel:
 
     def __init__(self, shape: Shape, R: int, m: int, opts: FloquetOptions, slope: str):
         self.args = (shape, R, m, opts, slope)
-        self.structure = {"function": RK4_NAME, "shape": [shape.n_mesh, shape.n_stiffness_harmonics,
-                          shape.n_force_harmonics, shape.ratio_num, shape.ratio_den, bool(shape.smooth)],
+        self.structure = {"function": RK4_NAME, "shape": shape.structure(),
                           "harmonics": R, "period_multiple": m, "steps": opts.steps, "slope": slope,
                           "source": compiled.source_digest(_SOURCES)}
         self.policy = compile_policy() if opts.jit else "never"
