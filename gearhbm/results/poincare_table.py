@@ -11,9 +11,11 @@ def poincare_table(branches) -> dict:
 
     T = 2 pi q / Lambda is the excitation period, so on the period-m fundamental tau = w0 t these
     are tau = 2 pi k / m: the same section the NI bifurcation diagram samples (t = k T from t = 0).
-    Columns: branch (index in `branches`), period, k, Lambda, stable (1, 0, -1 unknown), p1, p2.
+    Columns: branch (index in `branches`), period, k, Lambda, stable (1, 0, -1 unknown), p1, p2
+    (NaN for a single mesh), and p3..pL when a branch has more coordinates.
     """
-    rows = {k: [] for k in ("branch", "period", "k", "Lambda", "stable", "p1", "p2")}
+    L = max([2] + [int(b.n_mesh) for b in branches])
+    rows = {k: [] for k in ("branch", "period", "k", "Lambda", "stable", *(f"p{l + 1}" for l in range(L)))}
     for i, b in enumerate(branches):
         m = int(b.period_multiple)
         c = b.coefficients()                                     # (N, L, 2R+1)
@@ -25,6 +27,6 @@ def poincare_table(branches) -> dict:
             rows["k"] += [k] * len(b)
             rows["Lambda"] += list(np.asarray(b.param, dtype=float))
             rows["stable"] += list(stable)
-            rows["p1"] += list(p[:, 0])
-            rows["p2"] += list(p[:, 1] if p.shape[1] > 1 else np.full(len(b), np.nan))
+            for l in range(L):
+                rows[f"p{l + 1}"] += list(p[:, l] if p.shape[1] > l else np.full(len(b), np.nan))
     return {k: np.asarray(v) for k, v in rows.items()}
