@@ -247,3 +247,49 @@ def test_shaft_element_with_stiffness_harmonics_hb_matches_ni_and_liouville_hold
         fr = Floquet(m, 32, options=FloquetOptions(method=method, jit=False)).analyse(sol.x, sol.P)
         assert fr.stable and fr.liouville_error < 1e-6
     np.testing.assert_allclose(sol.rms(), ss["rms"], rtol=1e-3)
+
+
+def test_general_form_matrices_rebuild_the_equations():
+    p = with_shaft()
+    g = p.general_form()
+    C, K, B, S = (np.array(g[k]) for k in ("C", "K", "B", "S"))
+    assert B.shape == (3, 2) and S.shape == (2, 3) and g["b"] == [1.0, 1.0]
+    assert g["mesh_ratios"] == ["1", "3/2"] and g["mesh_phases"] == [0.0, 0.4]
+    # y'' + C y' + K y + B (kappa g(S y)) == z'' + C z' + W diag(kappa) g(z), kappa_shaft = 1
+    y = np.array([1.3, -0.2, 0.05])
+    kg = np.array([1.1, 0.9]) * (np.abs(S @ y) - 1).clip(0) * np.sign(S @ y)
+    full = np.array([kg[0], kg[1], y[2]])
+    np.testing.assert_allclose(K @ y + B @ kg, np.array(W3) @ full, rtol=1e-15)
+    paper = load_parameter_set(NAME).general_form()
+    assert np.all(np.array(paper["K"]) == 0) and np.array_equal(paper["S"], np.eye(2))
+    assert paper["B"] == load_parameter_set(NAME).stiffness.tolist()
+
+
+@pytest.mark.parametrize("smoothing,aft", [(0.0, "sampled"), (0.0, "resolved"), (0.05, "sampled")])
+def test_exact_jacobian_of_a_train_with_a_shaft_matches_finite_differences(smoothing, aft):
+    m = GearTrainModel(with_shaft(), smoothing=smoothing)
+    hb = HarmonicBalance(m, 4, 64, aft=aft)
+    P = m.P(0.9)
+    rng = np.random.default_rng(3)
+    x = hb.initial_guess(P) + 0.4 * rng.standard_normal(hb.n)
+    r, J = hb.jacobian(x, P)
+    h = 1e-7
+    Jfd = np.column_stack([(hb.residual(x + h * e, P) - hb.residual(x - h * e, P)) / (2 * h)
+                           for e in np.eye(hb.n)])
+    np.testing.assert_allclose(J, Jfd, rtol=0, atol=1e-6)
+    nc = hb.nc
+    # the shaft column is linear: its block of d(AFT)/dx is exactly W[:, 3] times the identity
+    rs = 1 / (1 + (fourier_orders(4) * hb.fundamental(0.9)) ** 2)      # the row scaling
+    block = J[:nc, 2 * nc:] / rs[:, None]
+    lin = C3[0][2] * hb.fundamental(0.9) * derivative(4) + W3[0][2] * np.eye(nc)
+    np.testing.assert_allclose(block, lin, rtol=0, atol=1e-14)
+
+
+def fourier_orders(R):
+    from gearhbm import fourier
+    return fourier.harmonic_orders(R)
+
+
+def derivative(R):
+    from gearhbm import fourier
+    return fourier.derivative_matrix(R)

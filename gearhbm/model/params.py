@@ -331,6 +331,26 @@ class ModelParams:
         g = self.static_mesh_force()
         return g + np.sign(g) * self.backlash
 
+    def general_form(self) -> dict:
+        """The matrices of ``y'' + C y' + K y + B (kappa(t) * g(S y; b)) = f(t)`` as solved.
+
+        y are the L coordinates; S (L_m x L) picks the mesh deflections, B = W[:, meshes] and
+        K holds W's shaft columns in the shaft coordinates (zero for a rigid-shaft train, where
+        S = I and B = W: the paper's Eq. 6). Plain lists, for ``gearhbm info --json``.
+        """
+        m = list(self.meshes)
+        shafts = [i for i in range(self.n_mesh) if i not in m]
+        K = np.zeros_like(self.stiffness)
+        K[:, shafts] = self.stiffness[:, shafts]
+        S = np.eye(self.n_mesh)[m]
+        return {"C": self.damping.tolist(), "K": K.tolist(), "B": self.stiffness[:, m].tolist(),
+                "S": S.tolist(), "b": self.backlash[m].tolist(), "f": self.force.tolist(),
+                "force_harmonics": self.force_harmonics.tolist(),
+                "mesh_ratios": [str(self.mesh_ratios[i]) for i in m],
+                "mesh_phases": [self.mesh_phases[i] for i in m],
+                "mesh_stiffness": self.mesh_stiffness[m].tolist(),
+                "elements": list(self.elements), "common_denominator": self.common_denominator}
+
     def replace(self, **changes) -> "ModelParams":
         """A copy with some fields changed.
 
