@@ -293,3 +293,15 @@ def fourier_orders(R):
 def derivative(R):
     from gearhbm import fourier
     return fourier.derivative_matrix(R)
+
+
+def test_branch_with_a_shaft_element_keeps_liouville_at_every_point():
+    m = GearTrainModel(with_shaft())
+    hb = HarmonicBalance(m, 12, 256, aft="resolved")
+    br = continuation(hb, "Lambda", 0.5, 1.3, stability=NO_JIT)
+    assert br.status == "completed" and len(br) > 20
+    assert np.max(br.liouville_error) < 1e-6
+    assert any(s.kind == "fold" for s in br.special_points)        # the nonlinear resonance turns back
+    for lam, x in zip(br.param[::10], br.x[::10]):
+        assert np.max(np.abs(hb.residual(x, m.P(lam)))) < 1e-9
+    assert np.all(br.contact[:, 2] == 0)
