@@ -61,6 +61,8 @@ def test_defaults_and_derived_properties():
     assert r2.mesh_ratio == Fraction(5, 3) and r2.common_denominator == 3
     p = three_mesh(mesh_ratios=[1, "2/3", "3/4"])
     assert p.common_denominator == 12 and p.mesh_ratio == Fraction(2, 3)
+    p2 = p.replace(mesh_ratio=Fraction(5, 4), mesh_phase=0.3)       # entry 2 of the lists
+    assert p2.mesh_ratios == (1, Fraction(5, 4), Fraction(3, 4)) and p2.mesh_phases == (0.0, 0.3, 0.4)
     s = with_shaft()
     assert s.meshes == (0, 1) and s.n_meshes == 2 and s.n_mesh == 3 and s.is_general
     # summary: the new fields only beyond the paper's form (manifests of old studies unchanged)

@@ -354,16 +354,22 @@ class ModelParams:
     def replace(self, **changes) -> "ModelParams":
         """A copy with some fields changed.
 
-        ``mesh_ratio`` / ``mesh_phase`` and ``mesh_ratios`` / ``mesh_phases`` describe the same
-        numbers for two coordinates: changing one form re-derives the other. A change in the
-        number of coordinates re-derives the per-coordinate fields not given.
+        ``mesh_ratio`` / ``mesh_phase`` are entry 2 of ``mesh_ratios`` / ``mesh_phases``:
+        changing the scalar changes that entry (for two coordinates the lists are re-derived),
+        changing the list re-derives the scalar. A change in the number of coordinates
+        re-derives the per-coordinate fields not given.
         """
+        resized = "stiffness" in changes and np.shape(changes["stiffness"])[:1] != (self.n_mesh,)
         for one, per in (("mesh_ratio", "mesh_ratios"), ("mesh_phase", "mesh_phases")):
             if one in changes and per not in changes:
-                changes[per] = None
+                if self.n_mesh >= 3 and not resized:     # the second coordinate's entry
+                    changes[per] = list(getattr(self, per))
+                    changes[per][1] = changes[one]
+                else:
+                    changes[per] = None
             elif per in changes and one not in changes:
                 changes[one] = Fraction(1) if one == "mesh_ratio" else 0.0
-        if "stiffness" in changes and np.shape(changes["stiffness"])[:1] != (self.n_mesh,):
+        if resized:
             for per in ("mesh_ratios", "mesh_phases", "elements"):
                 changes.setdefault(per, None)
         return dataclasses.replace(self, **changes)
