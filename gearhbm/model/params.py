@@ -1,7 +1,7 @@
 """Dimensionless model parameters (Eq. 6 of Al-shyyab & Kahraman 2005, generalised) and their validation.
 
 The model, for L element coordinates z (in units of b_c): one per mesh (its relative mesh
-displacement) or per torsionally flexible shaft segment (its twist),
+displacement) or per torsionally flexible shaft segment (its twist)::
 
     z'' + C z' + W diag(kappa(t)) g(z) = f(t)
 
