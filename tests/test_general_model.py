@@ -307,3 +307,34 @@ def test_branch_with_a_shaft_element_keeps_liouville_at_every_point():
     for lam, x in zip(br.param[::10], br.x[::10]):
         assert np.max(np.abs(hb.residual(x, m.P(lam)))) < 1e-9
     assert np.all(br.contact[:, 2] == 0)
+
+
+def test_ni_integrates_the_general_form_it_prints():
+    """scipy on y'' + C y' + K y + B (kappa(t) g(S y)) = f(t), built from general_form() alone,
+    gives gearhbm's NI (CasADi, CVODES) time history of a train with a shaft and n_2 = 3/2."""
+    from scipy.integrate import solve_ivp
+    fh = [[[0.01, 0.0]], [[0.0, 0.02]], [[0.005, 0.0]]]
+    p = with_shaft(force_harmonics=fh, mesh_stiffness=[[[0.2, 0.05], [0.05, 0]], [[0.15, 0], [0, 0.04]], [[0, 0], [0, 0]]])
+    g = p.general_form()
+    C, K, B, S = (np.array(g[k]) for k in ("C", "K", "B", "S"))
+    b, f0, F = np.array(g["b"]), np.array(g["f"]), np.array(g["force_harmonics"])
+    n = np.array([float(Fraction(r)) for r in g["mesh_ratios"]])
+    ph, ks = np.array(g["mesh_phases"]), np.array(g["mesh_stiffness"])
+    Lam = 0.9
+
+    def rhs(t, y):
+        z, v = y[:3], y[3:]
+        th = n * Lam * t + ph
+        h = np.arange(1, ks.shape[1] + 1)
+        kap = 1 + np.sum(ks[:, :, 0] * np.cos(np.outer(th, h)) + ks[:, :, 1] * np.sin(np.outer(th, h)), axis=1)
+        d = S @ z
+        gz = np.maximum(d - b, 0) + np.minimum(d + b, 0)
+        j = np.arange(1, F.shape[1] + 1)
+        f = f0 + np.sum(F[:, :, 0] * np.cos(j * Lam * t) + F[:, :, 1] * np.sin(j * Lam * t), axis=1)
+        return np.concatenate([v, f - C @ v - K @ z - B @ (kap * gz)])
+
+    m = GearTrainModel(p)
+    opts = integrate.IntegrationOptions(rtol=1e-10, atol=1e-12)
+    t, Y = integrate.simulate(m, Lam, periods=3, samples_per_period=32, options=opts)
+    ref = solve_ivp(rhs, (0, t[-1]), Y[0], t_eval=t, rtol=1e-10, atol=1e-12, method="DOP853")
+    assert np.max(np.abs(Y[:, :3] - np.array(ref.y).T[:, :3]).max(axis=0) / np.ptp(Y[:, :3], axis=0)) < 1e-5
