@@ -112,6 +112,11 @@ def test_general_layout_names_phases_per_mesh_and_round_trips():
     (dict(elements=["mesh", "shaft"]), "model.elements"),           # wrong length
     (dict(elements=["shaft", "shaft", "shaft"], backlash=[0, 0, 0], mesh_stiffness=None), "model.elements"),
     (dict(mesh_stiffness=[[[0.2, 0]], [[0.2, 0]], [[0.1, 0]]]), "model.mesh3_stiffness"),
+    # with a shaft as coordinate 1, mesh 1 is coordinate 2: n = 1 and Gamma = 0 there
+    (dict(elements=["shaft", "mesh", "mesh"], backlash=[0, 1, 1], mesh_ratios=[1, "3/2", 1],
+          mesh_phases=None, mesh_stiffness=None), "model.mesh_ratios"),
+    (dict(elements=["shaft", "mesh", "mesh"], backlash=[0, 1, 1], mesh_ratios=None,
+          mesh_phases=[0, 0.4, 0], mesh_stiffness=None), "model.mesh_phases"),
 ])
 def test_bad_general_models_are_refused_with_one_line_naming_the_field(kw, field):
     with pytest.raises(ConfigError) as ei:

@@ -118,7 +118,7 @@ class ParameterLayout:
         names += [f"f{i + 1}_{cs}{j + 1}" for i in range(L) for j in range(J) for cs in "cs"]
         names += [f"k{i + 1}_{cs}{h + 1}" for i in range(L) for h in range(K) for cs in "cs"]
         if shape.general:   # one phase per mesh after the first (Gamma_1 = 0, shafts have none)
-            self.phased = tuple(l for l in range(1, L) if not shape.is_shaft(l))
+            self.phased = shape.mesh_indices[1:]
             names += [f"phase{l + 1}" for l in self.phased]
         else:
             self.phased = (1,) if L == 2 else ()

@@ -150,7 +150,7 @@ def _checked_ratios(value, n, elements, ratio) -> tuple:
     if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != n:
         raise ConfigError("model.mesh_ratios", value, f"a list of {n} positive ratios (one per coordinate)")
     out = tuple(as_fraction("model.mesh_ratios", v) for v in value)
-    if out[0] != 1:
+    if out[0] != 1 or out[elements.index(MESH)] != 1:
         raise ConfigError("model.mesh_ratios", [str(r) for r in out], "n_1 = 1 (ratios relative to mesh 1)")
     for i, (r, kind) in enumerate(zip(out, elements)):
         if kind == SHAFT and r != 1:
@@ -171,7 +171,7 @@ def _checked_phases(value, n, elements, phase) -> tuple:
                               f"for a train of {n} coordinates")
         return (0.0,) * n
     a = checked_vector("model.mesh_phases", value, n)
-    if a[0] != 0:
+    if a[0] != 0 or a[elements.index(MESH)] != 0:
         raise ConfigError("model.mesh_phases", a.tolist(), "Gamma_1 = 0 (phases relative to mesh 1)")
     for i, kind in enumerate(elements):
         if kind == SHAFT and a[i] != 0:
