@@ -7,12 +7,9 @@ import pytest
 
 from gearhbm.errors import ArgumentError
 from gearhbm.model import parameter_sets, reduction
-from gearhbm.model.params import ModelParams
 from gearhbm.model.parameter_sets import trains
 from gearhbm.model.train import Gear, GearTrain, Mesh, Shaft
 
-GENERAL = "mesh_ratios" in {f.name for f in dataclasses.fields(ModelParams)}
-needs_general = pytest.mark.skipif(not GENERAL, reason="ModelParams has no general L-mesh fields yet")
 
 
 def rel(a, b):
@@ -108,18 +105,11 @@ def test_flexible_shaft_adds_a_twist_coordinate():
     assert red.backlash[3] == 0
 
 
-@needs_general
 @pytest.mark.parametrize("factory", [trains.three_stage_reducer, trains.three_stage_reducer_flexible])
 def test_general_trains_build_with_the_new_fields(factory):
     p = factory().to_model()
     assert p.n_mesh == len(factory().reduce().elements)
     assert tuple(p.mesh_ratios)[:3] == (1, Fraction(1, 3), Fraction(1, 9))
-
-
-@pytest.mark.skipif(GENERAL, reason="the general model is there")
-def test_general_trains_are_refused_until_the_general_model_lands():
-    with pytest.raises(ArgumentError, match="at most two meshes"):
-        trains.three_stage_reducer().to_model()
 
 
 def test_presets_round_trip_through_their_toml():

@@ -1,12 +1,10 @@
 """A [train] study file: parsed, refused with the field named, and run to the numbers of [gears]."""
-import dataclasses
 
 import numpy as np
 import pytest
 
 from gearhbm.errors import ConfigError
 from gearhbm.io import read_csv
-from gearhbm.model.params import ModelParams
 from gearhbm.model.parameter_sets import trains
 from gearhbm.study.config import StudyConfig, loads_study
 from gearhbm.study.runner import run_study
@@ -134,22 +132,13 @@ def test_fuzzed_train_tables_are_refused_in_one_line_or_accepted():
     assert refused > 300
 
 
-GENERAL = "mesh_ratios" in {f.name for f in dataclasses.fields(ModelParams)}
 REDUCER_NUMERICS = coarse_numerics(0.6).replace("harmonics = 2", "harmonics = 27").replace(
     "time_points = 64", "time_points = 256")
 
 
-@pytest.mark.skipif(not GENERAL, reason="ModelParams has no general L-mesh fields yet")
 @pytest.mark.parametrize("name, n", [("three-stage-reducer", 3), ("three-stage-reducer-flexible", 4)])
 def test_general_train_studies_parse(name, n):
     cfg = loads_study(trains.toml_snippet(name) + REDUCER_NUMERICS)
     assert cfg.params().n_mesh == n
     preset = loads_study(f'[train]\npreset = "{name}"\n' + REDUCER_NUMERICS).params()
     assert np.array_equal(preset.stiffness, cfg.params().stiffness)
-
-
-@pytest.mark.skipif(GENERAL, reason="the general model is there")
-def test_general_train_studies_are_refused_naming_train():
-    with pytest.raises(ConfigError) as err:
-        loads_study(trains.toml_snippet("three-stage-reducer") + REDUCER_NUMERICS)
-    assert err.value.field == "train" and "at most two meshes" in str(err.value)

@@ -21,7 +21,6 @@ is positive (the "physical" convention). The dimensional scales are kept in
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from fractions import Fraction
@@ -126,11 +125,6 @@ def _rigid_mode(train, top: Topology, gears: dict) -> np.ndarray:
     return np.array([u[i] for i in range(top.n_bodies)])
 
 
-def has_general_fields() -> bool:
-    """Whether ModelParams takes mesh_ratios, mesh_phases and elements (the general model)."""
-    return "mesh_ratios" in {f.name for f in dataclasses.fields(ModelParams)}
-
-
 def dimensionless(red: Reduction) -> tuple:
     """(W, C, f, b) of a reduced train: G k_j / omega_c^2, G c_j / omega_c, A M^-1 T /
     (omega_c^2 b_c), b / b_c."""
@@ -160,9 +154,6 @@ def model_params(train, red: Reduction) -> ModelParams:
     if len(top.elements) <= 2 and not top.shaft_elements:
         extra = dict(mesh_ratio=ratios[1], mesh_phase=phases[1]) if len(ratios) == 2 else {}
         return ModelParams(**common, **extra)
-    if not has_general_fields():
-        raise ArgumentError("train", f"{len(top.mesh_elements)} meshes, {len(top.shaft_elements)} flexible shafts",
-                            "at most two meshes and rigid shafts (this gearhbm has no general L-mesh model yet)")
     return ModelParams(**common, mesh_ratios=tuple(ratios), mesh_phases=tuple(phases), elements=red.elements)
 
 
