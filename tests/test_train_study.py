@@ -75,9 +75,14 @@ def test_train_study_runs_to_the_numbers_of_the_gears_study(tmp_path):
     for d in (a, b):
         assert run_study(d, only="hbm", progress=False)["status"] == "completed"
     ta, tb = read_csv(a / "results/branch.csv"), read_csv(b / "results/branch.csv")
-    assert list(ta) == list(tb)
+    # The [train] branch has every column of the [gears] one, plus its engineering columns.
+    engineering = [c for c in ta if c not in tb]
+    assert [c for c in ta if c in tb] == list(tb)
+    assert {"input_rpm", "f_mesh1_Hz", "F1_peak_N", "dynamic_factor1", "dte2_um"} <= set(engineering)
+    for l in (1, 2):             # the mean mesh force is the static one, so the peak is at least that
+        assert np.min(np.asarray(ta[f"dynamic_factor{l}"], float)) >= 1 - 1e-9
     assert len(ta["Lambda"]) > 10
-    for col in ta:
+    for col in tb:
         if not all(isinstance(v, (int, float)) for v in tb[col]):
             assert list(ta[col]) == list(tb[col]), col           # contact labels, stability flags
             continue

@@ -299,6 +299,15 @@ class ModelParams:
         """q = lcm of the denominators of mesh_ratios: Lambda / q is the common fundamental."""
         return math.lcm(*(r.denominator for r in self.mesh_ratios))
 
+    def mesh_orders(self, period_multiple: int = 1) -> dict:
+        """{coordinate: order} of each mesh's first harmonic on the HB basis Lambda / (q m).
+
+        Mesh l runs at n_l Lambda, i.e. harmonic q m n_l of the common fundamental; R must reach it
+        to carry that mesh's excitation at all, and three times it for the paper's rms at mesh orders.
+        """
+        q = self.common_denominator * int(period_multiple)
+        return {l: int(self.mesh_ratios[l] * q) for l in self.meshes}
+
     @property
     def is_general(self) -> bool:
         """True beyond the paper's form (more than two coordinates, or a shaft element)."""

@@ -158,11 +158,12 @@ class StudyConfig:
         p = self.model.params() if p is None else p
         if window is None:
             window = _model_checks(p, self.model)
-        q = p.mesh_ratio.denominator if p.n_mesh == 2 else 1
+        q = p.common_denominator
         needed = p.n_force_harmonics * q * self.hbm.period_multiple
         if needed > self.hbm.harmonics:
             raise ConfigError("hbm.harmonics", self.hbm.harmonics,
                               f">= {needed} to carry the force harmonics (order {p.n_force_harmonics} of Lambda)")
+        self._check_mesh_harmonics(p)
         par = self.continuation.parameter
         if par not in LAMBDA_NAMES:
             layout = ParameterLayout(Shape.of(p, smooth=self.hbm.smoothing > 0))
@@ -172,6 +173,31 @@ class StudyConfig:
                 raise ConfigError("continuation.parameter", par, err.valid) from None
         self._check_resources(p, q, window)
         return p
+
+    def _check_mesh_harmonics(self, p: ModelParams) -> None:
+        """Refuse a basis that misses the first harmonic of a mesh frequency (it would "solve" a
+        train whose mesh does not vibrate: p_rms ~ 1e-18 and spurious bifurcations)."""
+        orders = p.mesh_orders(self.hbm.period_multiple)
+        mesh, order = max(orders.items(), key=lambda kv: kv[1])
+        if self.hbm.harmonics < order:
+            base = p.common_denominator * self.hbm.period_multiple
+            hint = (" For a large common denominator, multi-frequency HB (gearhbm.numerics.multi_frequency) "
+                    "expands on the mesh frequencies themselves." if p.common_denominator >= 8 else "")
+            raise ConfigError("hbm.harmonics", self.hbm.harmonics,
+                              f">= {order}: on the basis Lambda/{base} the first harmonic of mesh {mesh + 1} "
+                              f"(n = {p.mesh_ratios[mesh]}) is order {order}, and three harmonics of every mesh "
+                              f"need R >= {3 * order}.{hint}")
+
+    def basis_warnings(self, p: ModelParams | None = None) -> list[str]:
+        """Warnings about the HB basis: meshes whose third harmonic it does not hold."""
+        p = self.params() if p is None else p
+        short = {l: o for l, o in p.mesh_orders(self.hbm.period_multiple).items() if 3 * o > self.hbm.harmonics}
+        if not short:
+            return []
+        need = 3 * max(short.values())
+        meshes = ", ".join(str(l + 1) for l in short)
+        return [f"hbm.harmonics = {self.hbm.harmonics} holds fewer than three harmonics of mesh(es) {meshes}: "
+                f"their rms at mesh orders is incomplete (R >= {need} holds three)"]
 
     def _check_resources(self, p: ModelParams, q: int, window: tuple) -> None:
         hbm, cont = self.hbm, self.continuation

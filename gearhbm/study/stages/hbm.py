@@ -8,6 +8,7 @@ from gearhbm.io import write_csv, write_rows_csv
 import gearhbm.numerics.continuation as continuation_module
 from gearhbm.numerics.hbm import HarmonicBalance
 from gearhbm.progress import Progress, log
+from gearhbm.results.engineering import branch_columns, has_scales
 from gearhbm.results.records import Branch
 from gearhbm.results.status import Status
 from gearhbm.study.config import build_model
@@ -83,7 +84,10 @@ def run(ctx) -> Outcome:
         bar.close()
     res = ctx.directory / sub
     branch.save(res / "branch")
-    write_csv(res / "branch.csv", branch.table(cfg.hbm.rms_harmonics))
+    table = branch.table(cfg.hbm.rms_harmonics)
+    if has_scales(hb.model.params) and branch.parameter in ("Lambda", "Omega") and len(branch):
+        table.update(branch_columns(branch, hb.model.params))   # rpm, Hz, N, um (a [train] model)
+    write_csv(res / "branch.csv", table)
     rows = [sp.as_row(branch.parameter, branch.n_mesh) for sp in branch.special_points]
     write_rows_csv(res / "special_points.csv", rows, header=special_header(branch.parameter, branch.n_mesh))
     kinds: dict = {}
