@@ -147,3 +147,21 @@ def test_general_train_studies_parse(name, n):
     assert cfg.params().n_mesh == n
     preset = loads_study(f'[train]\npreset = "{name}"\n' + REDUCER_NUMERICS).params()
     assert np.array_equal(preset.stiffness, cfg.params().stiffness)
+
+
+def test_a_train_grid_reports_the_peak_dynamic_factor_of_every_mesh(tmp_path):
+    text = PAPER_TRAIN + coarse_numerics(stop=1.2) + """
+[[cases]]
+name = "R2"
+
+[[cases]]
+name = "R3"
+hbm.harmonics = 3
+"""
+    d = write(tmp_path / "grid", text)
+    run_study(d, progress=False, figures=False)
+    rows = read_csv(d / "results/summary.csv")
+    for l in (1, 2):
+        peaks = np.asarray(rows[f"dynamic_factor{l}_peak"], float)
+        assert peaks.shape == (2,) and np.all(peaks >= 1)
+        assert np.all(np.asarray(rows[f"dynamic_factor{l}_peak_stable"], float) <= peaks)

@@ -155,6 +155,11 @@ def branch_summary(branch: dict, special: dict, parameter: str = "Lambda", n_mes
                jump_up=_join(up), jump_down=_join(down),
                unstable_bands=";".join(f"{_num(a):.12g}-{_num(b):.12g}" for a, b in bands),
                unstable_width=_num(sum(b - a for a, b in bands)))
+    for m in range(n_mesh):       # engineering columns: branch.csv of a model with gear-train scales
+        col = f"dynamic_factor{m + 1}"
+        if col in branch:
+            row[f"{col}_peak_stable"], _ = _peak(branch, col, parameter, stable)
+            row[f"{col}_peak"], _ = _peak(branch, col, parameter, every)
     if "contact" in branch:
         row["contact_regimes"] = _regimes(branch["contact"], every)
         row["contact_regimes_stable"] = _regimes(branch["contact"], stable)
@@ -167,17 +172,20 @@ def read_case(folder: Path) -> tuple[dict, dict]:
     return read_csv(folder / "branch.csv"), read_csv(folder / "special_points.csv")
 
 
-def numeric_columns(parameter: str = "Lambda", n_mesh: int = 2) -> list[str]:
-    """Summary columns that hold one number (the ones a heat map can show)."""
+def numeric_columns(parameter: str = "Lambda", n_mesh: int = 2, engineering: bool = False) -> list[str]:
+    """Summary columns that hold one number (the ones a heat map can show); `engineering`: the
+    model has gear-train scales, so the peak dynamic factor of every mesh is among them."""
     cols = ["points", "unstable_points"]
     for m in range(1, n_mesh + 1):
         cols += [f"p{m}_peak_rms_stable", f"p{m}_peak_{parameter}_stable", f"p{m}_peak_rms", f"p{m}_peak_{parameter}"]
+    if engineering:
+        cols += [f"dynamic_factor{m}_peak{s}" for m in range(1, n_mesh + 1) for s in ("_stable", "")]
     return cols + ["folds", "period_doublings", "unstable_width"]
 
 
-def summary_columns(axes, parameter: str = "Lambda", n_mesh: int = 2) -> list[str]:
+def summary_columns(axes, parameter: str = "Lambda", n_mesh: int = 2, engineering: bool = False) -> list[str]:
     """The header of results/summary.csv: the case, its axis values, its status, its numbers."""
-    return (["name", *axes, "status", "solver_status", "message"] + numeric_columns(parameter, n_mesh)[:-3]
+    return (["name", *axes, "status", "solver_status", "message"] + numeric_columns(parameter, n_mesh, engineering)[:-3]
             + ["folds", "period_doublings", "jump_up", "jump_down", "unstable_bands", "unstable_width",
                "contact_regimes", "contact_regimes_stable"])
 

@@ -14,6 +14,7 @@ import numpy as np
 
 from gearhbm import plotting
 from gearhbm.io import atomic_write_bytes, read_csv, write_rows_csv
+from gearhbm.results.engineering import has_scales
 from gearhbm.results.summary import branch_summary, chart_cases, grid_of, read_case, stable_count, summary_columns
 from gearhbm.study.grid import axis_values, case_axes
 from gearhbm.study.manifest import OK
@@ -36,6 +37,7 @@ class SummaryTable:
         self.directory, self.stages = directory, stages
         self.axes = case_axes(cfg.cases)
         self.parameter, self.n_mesh = cfg.continuation.parameter, cfg.params().n_mesh
+        self.engineering = has_scales(cfg.params())
         self.rows: dict = {}
 
     def update(self, stage: str) -> None:
@@ -62,7 +64,7 @@ class SummaryTable:
         return [self.rows[stage] for stage in self.cases]
 
     def write(self) -> list[str]:
-        header = summary_columns(self.axes, self.parameter, self.n_mesh)
+        header = summary_columns(self.axes, self.parameter, self.n_mesh, self.engineering)
         write_rows_csv(self.directory / SUMMARY, self.ordered(), header=header)
         timing = [{"name": c.name, "status": (self.stages.get(s) or {}).get("status", "pending"),
                    "wall_time_s": (self.stages.get(s) or {}).get("computed_wall_time_s", ""),

@@ -24,6 +24,7 @@ from gearhbm.errors import ArgumentError, ConfigError
 from gearhbm.io import sha256_text
 from gearhbm.model.equations import ParameterLayout, Shape
 from gearhbm.model.params import ModelParams
+from gearhbm.results.engineering import has_scales
 from gearhbm.results.summary import numeric_columns
 from gearhbm.study import resources as res
 from gearhbm.study.build import build_model, build_params, check_damping, check_parameter_range, model_summary
@@ -310,8 +311,9 @@ def _maps_section(d: dict, cfg: StudyConfig) -> MapsSection:
     """[maps] of a multi-case study: its axes must be axes of the cases."""
     if cfg.kind != "cases":
         raise ConfigError("maps", d, 'absent unless study.kind = "cases" (maps are drawn over case axes)')
-    n_mesh = cfg.params().n_mesh
-    maps = MapsSection.from_dict(d, case_axes(cfg.cases), numeric_columns(cfg.continuation.parameter, n_mesh))
+    p = cfg.params()
+    maps = MapsSection.from_dict(d, case_axes(cfg.cases), numeric_columns(cfg.continuation.parameter, p.n_mesh,
+                                                                          has_scales(p)))
     span = max(abs(c.config.continuation.stop - c.config.continuation.start) for c in cfg.cases)
     if span / maps.chart_step > res.MAX_CHART_CELLS:
         raise ConfigError("maps.chart_step", maps.chart_step, f"a number >= {span / res.MAX_CHART_CELLS:.3g} "
