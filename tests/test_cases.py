@@ -74,9 +74,11 @@ def test_cases_run_in_parallel_resume_and_recompute_only_what_changed(tmp_path):
     assert (d / "figures" / "rms.png").is_file()
     first = (d / "results" / "case_k0.3" / "branch.csv").read_bytes()
 
-    # a rerun skips every case
+    # a rerun skips every case (and leaves manifest.json as it was: "completed" records results)
+    before = (d / "manifest.json").read_bytes()
     assert main(["run", str(d), "--quiet"]) == 0
-    assert set(statuses(d).values()) == {"skipped"}
+    assert (d / "manifest.json").read_bytes() == before
+    assert set(statuses(d).values()) == {"completed"}
 
     # one changed case is recomputed, the others are not; the figure is redrawn
     (d / "study.toml").write_text(CASES.replace("model.set.kappa = 0.3", "model.set.kappa = 0.25"))

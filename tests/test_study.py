@@ -14,7 +14,7 @@ import gearhbm.numerics.integrate as integrate
 from gearhbm.errors import ConfigError
 from gearhbm.io import read_csv, sha256_file
 from gearhbm.progress import Progress
-from gearhbm.study.manifest import StudyError
+from gearhbm.study.manifest import StudyError, split_record
 from gearhbm.study.runner import run_study
 from gearhbm.study.verify import compare_tables, verify_study
 from study_snippets import GEAR_PAIR_MODEL, coarse_numerics
@@ -84,7 +84,11 @@ def test_run_writes_every_file_and_a_consistent_manifest(finished):
     d, m = finished
     for rel in EXPECTED:
         assert (d / rel).is_file(), rel
-    assert m == manifest_of(d)
+    # the returned record is manifest.json plus the run record of timing.json
+    manifest, timing = split_record(m)
+    assert json.loads(json.dumps(manifest)) == manifest_of(d)
+    assert json.loads(json.dumps(timing)) == json.loads((d / "timing.json").read_text())
+    assert not {"started", "finished", "wall_time_s", "environment", "command"} & set(manifest_of(d))
     assert m["status"] == "completed"
     assert {k: v["status"] for k, v in m["stages"].items()} == \
         {"hbm": "completed", "ni_up": "completed", "ni_down": "completed", "figures": "completed"}
@@ -209,7 +213,7 @@ def test_force_and_only(tiny):
     assert m["stages"]["hbm"]["status"] == "completed"
     assert files_of(tiny)["results/branch.csv"] != before["results/branch.csv"]
     assert files_of(tiny)["results/sweep_up.csv"] == before["results/sweep_up.csv"]
-    assert m["stages"]["ni_up"] == manifest_of(tiny)["stages"]["ni_up"]
+    assert split_record(m)[0]["stages"]["ni_up"] == manifest_of(tiny)["stages"]["ni_up"]
     for rel, digest in m["outputs"].items():
         assert sha256_file(tiny / rel) == digest
 

@@ -253,7 +253,9 @@ class SweepResult:
 
     def save(self, path) -> None:
         """Arrays to ``path.npz`` (deterministic bytes), direction and status to ``path.json``."""
-        meta = {"direction": self.direction, "meta": {k: v for k, v in self.meta.items() if k != "options"}}
+        # elapsed_s is how long this run took, not what it found: the study's timing.json has it
+        meta = {"direction": self.direction,
+                "meta": {k: v for k, v in self.meta.items() if k not in ("options", "elapsed_s")}}
         _save_pair(path, {k: getattr(self, k) for k in self._ARRAYS}, meta)
 
     @classmethod

@@ -20,7 +20,7 @@ from gearhbm.study.manifest import OK
 
 
 # --- the summary table ------------------------------------------------------------------------------
-SUMMARY, TIMING = "results/summary.csv", "results/timing.csv"
+SUMMARY = "results/summary.csv"
 
 
 class SummaryTable:
@@ -28,7 +28,7 @@ class SummaryTable:
 
     Every column is a pure function of the case's config (its files), so two runs of a study,
     wherever they ran, give the same bytes. Wall times and workers, which do differ from run to
-    run, go to ``results/timing.csv``.
+    run, go to the study's ``timing.json`` (with the rest of the run record).
     """
 
     def __init__(self, cfg, directory: Path, stages: dict):
@@ -62,11 +62,7 @@ class SummaryTable:
     def write(self) -> list[str]:
         header = summary_columns(self.axes, self.parameter, self.n_mesh)
         write_rows_csv(self.directory / SUMMARY, self.ordered(), header=header)
-        timing = [{"name": c.name, "status": (self.stages.get(s) or {}).get("status", "pending"),
-                   "wall_time_s": (self.stages.get(s) or {}).get("computed_wall_time_s", ""),
-                   "worker": (self.stages.get(s) or {}).get("worker", "")} for s, c in self.cases.items()]
-        write_rows_csv(self.directory / TIMING, timing, header=["name", "status", "wall_time_s", "worker"])
-        return [SUMMARY, TIMING]
+        return [SUMMARY]
 
 
 def summary_rows(ctx) -> list[dict]:

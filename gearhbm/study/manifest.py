@@ -1,8 +1,14 @@
 """``manifest.json``: the one record of a study run, and the only code that writes it.
 
-The manifest says which versions ran, the hashes of the config, and per stage its status
-(a :class:`gearhbm.results.status.Status`), its config hash, wall time and the sha256 of each
+The manifest says what was computed: the config and its hashes, and per stage its status
+(a :class:`gearhbm.results.status.Status`), its config hash, its info and the sha256 of each
 file it wrote. A rerun trusts a stage only when its hash matches and its files are unchanged.
+
+What differs from one run to the next (dates, wall times, whether a stage was skipped this time,
+the command line, versions and machine, worker pids, tracebacks) goes to ``timing.json`` beside
+it, written by the same writer and ignored by git, so rerunning a committed study leaves the
+manifest and every hashed output byte for byte as they were. Nothing reads ``timing.json`` to
+decide what to run: a folder without it resumes the same.
 
 A manifest is input too (a downloaded study ships one), so nothing in it is trusted blindly:
 every path it names is resolved and must lie inside the study folder and be one its stage
@@ -27,7 +33,8 @@ from gearhbm.results.status import Status
 from gearhbm.version import __version__
 
 MANIFEST = "manifest.json"
-MANIFEST_VERSION = 1
+TIMING_FILE = "timing.json"                    # the record of the last run (git-ignored)
+MANIFEST_VERSION = 2                           # 2: run records moved to timing.json
 OK = (Status.COMPLETED, Status.SKIPPED)        # a stage whose files can be used
 
 
@@ -80,9 +87,9 @@ def environment() -> dict:
     }
 
 
-def read_manifest(directory: Path) -> dict:
+def read_manifest(directory: Path, name: str = MANIFEST) -> dict:
     """The stored manifest, or {} when there is none or it is unreadable (nothing is skipped)."""
-    p = Path(directory) / MANIFEST
+    p = Path(directory) / name
     if not p.is_file():
         return {}
     try:
@@ -98,6 +105,56 @@ def stored_stages(manifest: dict) -> dict:
     if not isinstance(stages, dict):
         return {}
     return {k: v for k, v in stages.items() if isinstance(k, str) and isinstance(v, dict)}
+
+
+# --- the manifest and the run record --------------------------------------------------------------
+# Keys that describe a run rather than its results: they go to timing.json.
+RUN_KEYS = ("started", "finished", "wall_time_s", "command", "environment")
+STAGE_RUN_KEYS = ("started", "wall_time_s", "computed_wall_time_s", "worker", "traceback", "timing")
+
+
+def split_record(data: dict) -> tuple[dict, dict]:
+    """A run's full record as (manifest, timing): what was computed, and how this run went.
+
+    A stage skipped this run is ``completed`` in the manifest (its files are) and ``skipped`` in
+    the timing record; every key of :data:`RUN_KEYS` and :data:`STAGE_RUN_KEYS` moves to timing.
+    """
+    manifest = {k: v for k, v in data.items() if k not in RUN_KEYS}
+    timing = {"manifest_version": data.get("manifest_version", MANIFEST_VERSION),
+              **{k: data.get(k) for k in RUN_KEYS}, "stages": {}}
+    stages = {}
+    for name, entry in stored_stages(data).items():
+        kept = {k: v for k, v in entry.items() if k not in STAGE_RUN_KEYS}
+        if kept.get("status") == Status.SKIPPED:
+            kept["status"] = Status.COMPLETED.value
+        stages[name] = kept
+        run = {k: entry[k] for k in STAGE_RUN_KEYS if k in entry}
+        timing["stages"][name] = {"run": str(entry.get("status")), **run}
+    if "stages" in data:
+        manifest["stages"] = stages
+    return manifest, timing
+
+
+def read_timing(directory: Path) -> dict:
+    """The stored run record (timing.json), or {} when there is none or it is unreadable."""
+    return read_manifest(directory, TIMING_FILE)
+
+
+def read_record(directory: Path) -> dict:
+    """The manifest with the run record of timing.json merged in (when there is one).
+
+    For display only (``gearhbm info``): the timing keys never overwrite the manifest's own.
+    """
+    manifest = read_manifest(directory)
+    timing = read_timing(directory)
+    if not manifest or not timing:
+        return manifest
+    merged = {**{k: timing.get(k) for k in RUN_KEYS if k in timing}, **manifest}
+    times = timing.get("stages") if isinstance(timing.get("stages"), dict) else {}
+    for name, entry in stored_stages(manifest).items():
+        run = times.get(name) if isinstance(times.get(name), dict) else {}
+        merged["stages"][name] = {**{k: run[k] for k in STAGE_RUN_KEYS if k in run}, **entry}
+    return merged
 
 
 # --- paths named by a manifest ----------------------------------------------------------------------
@@ -201,11 +258,11 @@ def finished_inputs(stages: dict, names, suffixes) -> dict:
 
 # --- the writer ----------------------------------------------------------------------------------------
 class ManifestWriter:
-    """Holds a run's manifest and rewrites ``manifest.json`` after every change of a stage.
+    """Holds a run's record and rewrites ``manifest.json`` and ``timing.json`` after every change.
 
-    ``data`` is the manifest without its ``stages`` and ``outputs``; ``order`` lists the stage
-    names in their declared order, so the combined ``outputs`` table comes out the same way on
-    every run.
+    ``data`` is the full record without its ``stages`` and ``outputs`` (run keys included: the
+    writer splits them off with :func:`split_record`); ``order`` lists the stage names in their
+    declared order, so the combined ``outputs`` table comes out the same way on every run.
     """
 
     def __init__(self, directory: Path, data: dict, stages: dict, order=(), previous: dict | None = None):
@@ -224,11 +281,16 @@ class ManifestWriter:
         prev = self._previous
         if self._written or prev.get("status") != Status.COMPLETED:
             return False
+        if prev.get("manifest_version") != MANIFEST_VERSION:
+            return False            # an older format: rewritten once
+        if any(k in prev for k in RUN_KEYS):
+            return False
         before = stored_stages(prev)
         if set(self.stages) != set(before):
             return False
         # each stage skipped, or not reached yet (still its previous record)
-        if any(e.get("status") != Status.SKIPPED and e != before[name] for name, e in self.stages.items()):
+        if any(e.get("status") != Status.SKIPPED and split_record({"stages": {name: e}})[0]["stages"][name]
+               != before[name] for name, e in self.stages.items()):
             return False
         key = ("study_toml_sha256", "normalized_sha256")
         return all((prev.get("config") or {}).get(k) == self.data["config"].get(k) for k in key)
@@ -242,7 +304,10 @@ class ManifestWriter:
         for name in names:
             outputs.update((self.stages.get(name) or {}).get("outputs") or {})
         self.data["outputs"] = outputs
-        write_json(self.directory / MANIFEST, self.data)
+        manifest, timing = split_record(self.data)
+        # timing first: a manifest on disk always has a run record at least as new beside it
+        write_json(self.directory / TIMING_FILE, timing)
+        write_json(self.directory / MANIFEST, manifest)
 
     def finish(self, status, wall_time_s: float) -> dict:
         self.data.update(status=str(status.value if isinstance(status, Status) else status),

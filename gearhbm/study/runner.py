@@ -24,7 +24,7 @@ from gearhbm.study.executors import make_executor, run_tasks
 from gearhbm.study.interrupts import INTERRUPTS
 from gearhbm.study.lock import StudyLock, check_folder
 from gearhbm.study.manifest import (MANIFEST, OK, ManifestWriter, StudyError, digests, environment, finished_inputs,
-                                    is_fresh, literal, now, read_manifest, retire, stored_stages)
+                                    is_fresh, literal, now, read_manifest, read_record, retire, stored_stages)
 from gearhbm.study.optimization_schema import is_optimization_study
 from gearhbm.study.schema import check_value
 from gearhbm.study.sections import RunSection
@@ -129,7 +129,8 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
 def _run_locked(cfg, directory, stages_planned, only, force, progress, on_failure, jobs, executor, values,
                 max_wall_time) -> dict:
     old = read_manifest(directory)
-    old_stages = stored_stages(old) or legacy_stages(old, cfg)
+    # timing.json only adds the previous wall times of skipped stages; without it all runs the same
+    old_stages = stored_stages(read_record(directory)) or legacy_stages(old, cfg)
     known = configured(cfg)
     current = {s.name for s in known if s.tasks is None}
     current |= {t.stage for s in known if s.tasks is not None for t in s.tasks(cfg, directory, progress)}
@@ -269,6 +270,8 @@ def _run_stage(stage, ctx, old_stages, writer, force) -> list[str]:
         writer.save()
     status = Status.INTERRUPTED if INTERRUPTS.flag else Status(out.status)
     entry.update(info=out.info, outputs=digests(directory, out.outputs))
+    if out.timing:
+        entry["timing"] = out.timing       # the stage's own wall times: to timing.json
     retire(directory, prev, keep=out.outputs, patterns=patterns, stage=name)
     if out.value is not None:
         ctx.values[name] = out.value

@@ -115,8 +115,8 @@ def run_subharmonics(model, directory: Path, *, harmonics: int, time_points: int
                       "points": len(b), "status": b.status, "message": b.message,
                       "Lambda_range": [float(b.param.min()), float(b.param.max())],
                       "switch": b.meta.get("switch"),
-                      "special_points": [(s.kind, s.param) for s in b.special_points],
-                      "wall_time_s": b.meta.get("wall_time")} for i, b in enumerate(branches)],
+                      "special_points": [(s.kind, s.param) for s in b.special_points]}
+                     for i, b in enumerate(branches)],
         "ni_period2_points": sum(1 for r in ni_rows if r["period"] == 2),
         "ni_points_matched": len(matched),
         "ni_max_rel_err_by_period": {str(m): max((r["rel_err_max"] for r in matched if r["period"] == m), default=None)
@@ -125,10 +125,12 @@ def run_subharmonics(model, directory: Path, *, harmonics: int, time_points: int
         # NI points labelled period m with no period-m HB solution at that Lambda, e.g. the slowly
         # decaying period-doubling transient of the stable period-1 motion just outside the band
         "ni_unmatched": [(r["sweep"], r["Lambda"], r["period"], r["ni_p1_rms"]) for r in ni_rows if r["branch"] < 0],
-        "wall_time_branches_s": t_branches, "wall_time_ni_compare_s": time.perf_counter() - t1,
     }
     write_json(res / "period2_summary.json", summary)
     outputs = [f"{sub}/{Path(rel).name}" for rel in OUTPUTS]
     info = {"branches": len(branches), "period_multiples": sorted({b.period_multiple for b in branches}),
-            "ni_points_matched": len(matched), "ni_max_rel_err_by_period": summary["ni_max_rel_err_by_period"]}
+            "ni_points_matched": len(matched), "ni_max_rel_err_by_period": summary["ni_max_rel_err_by_period"],
+            # wall times differ from run to run: the stage moves them to timing.json, out of the files
+            "timing": {"branches_s": t_branches, "ni_compare_s": time.perf_counter() - t1,
+                       "branch_wall_time_s": [b.meta.get("wall_time") for b in branches]}}
     return info, outputs, branches

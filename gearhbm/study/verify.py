@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 
 from gearhbm.io import read_csv
-from gearhbm.study.cases import TIMING
 from gearhbm.study.config import STUDY_FILE
 from gearhbm.study.manifest import StudyError, read_manifest
 from gearhbm.study.runner import load_config, run_study
@@ -81,8 +80,9 @@ def verify_study(directory, rtol: float = 1e-6, progress: bool = False, jobs: in
     outputs = read_manifest(directory).get("outputs") or {}
     if outputs:
         stored = [n for n in stored if f"{RESULTS}/{n}" in outputs]
-    # The wall times and workers of a multi-case run are a record of the run, not a result.
-    stored = [n for n in stored if f"{RESULTS}/{n}" != TIMING]
+    # The wall times and workers of a multi-case run are a record of the run, not a result
+    # (timing.json now; results/timing.csv in folders written before it).
+    stored = [n for n in stored if n != "timing.csv"]
     if not stored:
         raise StudyError(f"{directory} has no stored results/*.csv to verify (run it first)")
     has_hbm = "branch.csv" in stored

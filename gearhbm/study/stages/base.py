@@ -41,6 +41,7 @@ class Outcome:
     outputs: list
     status: Status = Status.COMPLETED
     value: object = None               # the result in memory (Branch, SweepResult, tables, ...)
+    timing: dict = field(default_factory=dict)     # wall times of its parts (to timing.json, not hashed)
 
 
 def always(cfg) -> bool:

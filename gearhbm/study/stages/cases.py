@@ -16,7 +16,7 @@ from pathlib import Path
 
 from gearhbm.io import sha256_file, sha256_text, write_json
 from gearhbm.results.status import Status
-from gearhbm.study.cases import SUMMARY, TIMING, SummaryTable
+from gearhbm.study.cases import SUMMARY, SummaryTable
 from gearhbm.study.config import StudyConfig
 from gearhbm.study.executors import Task
 from gearhbm.study.manifest import digests, finished_inputs
@@ -95,5 +95,5 @@ CASES = Stage(
     config_hash=None, tasks=case_tasks, outputs=lambda cfg: ("results/case_*/*",))
 SUMMARY_STAGE = Stage(
     name="summary", kinds=("cases",), after=("case",), config_hash=None, on_task=refresh_summary,
-    outputs=lambda cfg: (SUMMARY, TIMING), run=None)
+    outputs=lambda cfg: (SUMMARY,), run=None)
 STAGES = (CASES, SUMMARY_STAGE)

@@ -16,7 +16,8 @@ def run(ctx) -> Outcome:
     info, outs, branches = run_subharmonics(
         build_model(cfg), ctx.directory, sub=ctx.sub, harmonics=s.harmonics, time_points=s.time_points,
         depth=s.depth, lo=s.start, hi=s.stop, progress=(lambda msg: log(f"subharmonics: {msg}", ctx.progress)))
-    return Outcome(info, outs, value=branches)
+    timing = info.pop("timing", {})
+    return Outcome(info, outs, value=branches, timing=timing)
 
 
 STAGE = Stage(
