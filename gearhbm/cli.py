@@ -30,8 +30,10 @@ from pathlib import Path
 
 from gearhbm.errors import ConfigError, GearHBMError
 from gearhbm.study.lock import StudyFolderError
-from gearhbm.study.stages.registry import only_choices
 from gearhbm.version import __version__
+
+# Every command imports what it needs when it runs: `gearhbm --help`, `list`, `check`, `info`
+# answer without loading matplotlib or the solvers (tests/test_cli_start.py checks it).
 
 EXIT_OK, EXIT_FAILED, EXIT_CONFIG, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
 EXIT_ENDED_EARLY = 3
@@ -153,27 +155,33 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_check(args) -> int:
-    from gearhbm.study.runner import check_study, planned_stages
+    from gearhbm.study.runner import check_study
     for d in args.directories:
-        cfg = check_study(d)
-        if cfg.kind == "optimization":
-            st = cfg.optimization
-            names = ", ".join(v.name for v in st.variables)
-            print(f"{st.path}: ok (optimization of {names} over Lambda {st.objective.band[0]:g}.."
-                  f"{st.objective.band[1]:g}, {len(st.starts)} start(s))")
-            continue
-        p = cfg.params()
-        stages = planned_stages(cfg)          # the same list `gearhbm run` would run
-        c = cfg.continuation
-        if cfg.kind == "cases":
-            stages = [case.stage for case in cfg.cases] + [s for s in stages if not s.startswith("case:")]
-        elif cfg.kind == "bifurcation":
-            stages = [f"{s} ({cfg.bifurcation.chunks} chunk(s), {cfg.bifurcation.start:g}.."
-                      f"{cfg.bifurcation.stop:g})" if s == "chunk:*" else s for s in stages]
-        print(f"{cfg.path}: ok ({p.n_mesh} mesh(es), R = {cfg.hbm.harmonics}, Q = {cfg.hbm.time_points}"
-              f"{' (resolved AFT)' if cfg.hbm.aft == 'resolved' else ''}, "
-              f"{c.parameter} {c.start:g}..{c.stop:g}; stages {', '.join(stages)})")
+        print(check_line(check_study(d)))
     return EXIT_OK
+
+
+def check_line(cfg) -> str:
+    """The one line ``gearhbm check`` prints for a valid study: what it is and what a run takes."""
+    from gearhbm.study.runner import planned_stages
+    if cfg.kind == "optimization":
+        st = cfg.optimization
+        names = ", ".join(v.name for v in st.variables)
+        return (f"{st.path}: ok (optimization of {names} over Lambda {st.objective.band[0]:g}.."
+                f"{st.objective.band[1]:g}, {len(st.starts)} start(s))")
+    p = cfg.params()
+    stages = planned_stages(cfg)          # the same list `gearhbm run` would run
+    c = cfg.continuation
+    what = ""
+    if cfg.kind == "cases":
+        what = f"{len(cfg.cases)} case(s), "
+        stages = [f"case:* ({len(cfg.cases)})" if s == "case:*" else s for s in stages]
+    elif cfg.kind == "bifurcation":
+        stages = [f"{s} ({cfg.bifurcation.chunks} chunk(s), {cfg.bifurcation.start:g}.."
+                  f"{cfg.bifurcation.stop:g})" if s == "chunk:*" else s for s in stages]
+    return (f"{cfg.path}: ok ({what}{p.n_mesh} mesh(es), R = {cfg.hbm.harmonics}, Q = {cfg.hbm.time_points}"
+            f"{' (resolved AFT)' if cfg.hbm.aft == 'resolved' else ''}, "
+            f"{c.parameter} {c.start:g}..{c.stop:g}; stages {', '.join(stages)})")
 
 
 def _cmd_verify(args) -> int:
@@ -192,28 +200,36 @@ def _cmd_verify(args) -> int:
 
 def _cmd_list(args) -> int:
     from gearhbm.model import parameter_sets
-    from gearhbm.study.runner import MANIFEST, find_studies, load_config
     print("presets:")
     for name in parameter_sets.available():
         print(f"  {name:28s} {parameter_sets.describe(name)}")
     root = Path(args.studies)
-    studies = find_studies(root)
+    studies = sorted(p.parent for p in root.glob("*/study.toml")) if root.is_dir() else []
     print(f"studies under {root}/:" + ("" if studies else " none"))
     for d in studies:
-        status = "not run"
-        m = d / MANIFEST
-        if m.is_file():
-            try:
-                status = json.loads(m.read_text()).get("status", "?")
-            except ValueError:
-                status = "unreadable manifest"
-        desc = ""
-        try:
-            desc = load_config(d).study.description
-        except ConfigError as err:
-            desc = f"INVALID: {err}"
-        print(f"  {d.name:32s} [{status}] {desc}")
+        print(f"  {d.name:32s} [{_last_status(d)}] {_description(d)}")
     return EXIT_OK
+
+
+def _last_status(d: Path) -> str:
+    m = d / "manifest.json"
+    if not m.is_file():
+        return "not run"
+    try:
+        return str(json.loads(m.read_text(encoding="utf-8")).get("status", "?"))
+    except (OSError, ValueError, AttributeError):
+        return "unreadable manifest"
+
+
+def _description(d: Path) -> str:
+    """[study] description, read from the file alone (validating is `gearhbm check`'s job: fast here)."""
+    import tomllib
+    try:
+        study = tomllib.loads((d / "study.toml").read_text(encoding="utf-8")).get("study", {})
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
+        return f"INVALID: study.toml: {err}"
+    desc = study.get("description", "") if isinstance(study, dict) else ""
+    return desc if isinstance(desc, str) else f"INVALID: study.description = {desc!r} (expected a string)"
 
 
 def _cmd_optimize(args) -> int:
@@ -248,6 +264,24 @@ def _cmd_cache(args) -> int:
     return EXIT_OK
 
 
+class StageChoices:
+    """The ``--only`` choices, taken from the stage registry when a value is checked or listed.
+
+    The registry imports every stage and its solvers: a parser that only shows ``--help`` or runs
+    ``list`` never loads it.
+    """
+
+    def names(self) -> tuple:
+        from gearhbm.study.stages.registry import only_choices
+        return only_choices()
+
+    def __contains__(self, value) -> bool:
+        return value in self.names()
+
+    def __iter__(self):
+        return iter(self.names())
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="gearhbm", description="Nonlinear dynamics of two-mesh gear trains: "
                                 "harmonic balance, continuation, Floquet stability and NI studies.")
@@ -256,7 +290,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="run a study folder (study.toml -> results/, figures/, manifest.json)")
     r.add_argument("directory", help="study folder holding study.toml")
-    r.add_argument("--only", choices=only_choices(), help="run only this stage (and redraw the figures)")
+    # a metavar, so that building the parser does not list the choices (help and errors still do)
+    r.add_argument("--only", choices=StageChoices(), metavar="STAGE",
+                   help="run only this stage group, one of %(choices)s (and redraw the figures)")
     r.add_argument("--force", action="store_true", help="recompute even up-to-date stages")
     r.add_argument("--quiet", action="store_true", help="no progress or summary output")
     r.add_argument("--jobs", "-j", type=int, default=1,

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gearhbm import plotting
+from gearhbm.results.poincare_table import poincare_table
 from gearhbm.io import atomic_write_bytes, read_csv, sha256_file, write_csv
 from gearhbm.numerics.branch_switching import subharmonic_branches
 from gearhbm.numerics.poincare import poincare_sweep, upper_state
@@ -123,11 +123,12 @@ def overlay_branches(cfg, directory: Path) -> dict:
     subs = subharmonic_branches(model, p1, harmonics=bif.overlay_harmonics, time_points=bif.overlay_time_points,
                                 depth=bif.overlay_depth, bounds=(bif.start, bif.stop),
                                 stability=cfg.stability.make_options(), both=False)
-    return plotting.poincare_table([p1] + [b for b in subs if len(b) > 1])
+    return poincare_table([p1] + [b for b in subs if len(b) > 1])
 
 
 def draw_bifurcation_figure(cfg, directory: Path, overlay: bool) -> list[str]:
     """Fig. 12 from results/bifurcation.csv, poincare.csv (and overlay_branches.csv)."""
+    from gearhbm import plotting      # matplotlib only when drawing (`gearhbm check` stays light)
     periods = read_csv(directory / MERGED[0])
     points = read_csv(directory / MERGED[1])
     table = read_csv(directory / OVERLAY) if overlay else None

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 
-from gearhbm import plotting
 from gearhbm.io import atomic_write_bytes, read_csv, write_rows_csv
 from gearhbm.results.summary import branch_summary, chart_cases, grid_of, read_case, stable_count, summary_columns
 from gearhbm.study.grid import axis_values, case_axes
@@ -73,6 +72,7 @@ def summary_rows(ctx) -> list[dict]:
 
 def draw_case_figures(cfg, directory: Path, stages: dict) -> list[str]:
     """One overlaid figure per [figures] kind, a curve family per finished case."""
+    from gearhbm import plotting      # matplotlib only when drawing (`gearhbm check` stays light)
     families = []
     for c in cfg.cases:
         if (stages.get(c.stage) or {}).get("status") not in ("completed", "skipped"):
@@ -99,6 +99,7 @@ def draw_case_figures(cfg, directory: Path, stages: dict) -> list[str]:
 
 def draw_maps(cfg, directory: Path, rows: list[dict]) -> list[str]:
     """Heat maps of the [maps] quantities over (x, y), and the stability chart over (Lambda, chart)."""
+    from gearhbm import plotting      # matplotlib only when drawing (`gearhbm check` stays light)
     mp, fmt, dpi = cfg.maps, cfg.figures.format, cfg.figures.dpi
     done = [r for r in rows if r["status"] == "completed"]
     figs = {}

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 
-from gearhbm import plotting
 from gearhbm.io import atomic_write_bytes, read_csv
 from gearhbm.study.bifurcation import draw_bifurcation_figure
 from gearhbm.study.cases import draw_case_figures, draw_maps, summary_rows
@@ -37,6 +36,7 @@ def single_hash(cfg, inputs) -> str:
 
 
 def draw_single(ctx) -> Outcome:
+    from gearhbm import plotting      # matplotlib only when drawing (`gearhbm check` stays light)
     cfg, directory, inputs = ctx.cfg, ctx.directory, ctx.inputs
     f = cfg.figures
     if not inputs:
@@ -71,6 +71,7 @@ def draw_period2(cfg, directory, inputs: dict, branch: dict, special: dict, swee
 
     Drawn only when the subharmonics stage finished (its tables are among the inputs).
     """
+    from gearhbm import plotting      # matplotlib only when drawing (`gearhbm check` stays light)
     if not all(f"{RESULTS}/{name}" in inputs for name in PERIOD2_TABLES):
         return []
     s, res = cfg.subharmonics, directory / RESULTS
