@@ -222,12 +222,19 @@ def _last_status(d: Path) -> str:
 
 
 def _description(d: Path) -> str:
-    """[study] description, read from the file alone (validating is `gearhbm check`'s job: fast here)."""
+    """[study] description, from the file alone: fast, so only the file's outline is checked
+    (a readable TOML with the sections every study needs); `gearhbm check` validates the rest."""
     import tomllib
     try:
-        study = tomllib.loads((d / "study.toml").read_text(encoding="utf-8")).get("study", {})
+        data = tomllib.loads((d / "study.toml").read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as err:
         return f"INVALID: study.toml: {err}"
+    if "design" not in data:        # an optimization study has [design]; the others these two
+        missing = [name for name, keys in (("[model] or [gears]", ("model", "gears")),
+                                           ("[continuation]", ("continuation",))) if not set(keys) & set(data)]
+        if missing:
+            return f"INVALID: no {' and no '.join(missing)} section (gearhbm check {d} says more)"
+    study = data.get("study", {})
     desc = study.get("description", "") if isinstance(study, dict) else ""
     return desc if isinstance(desc, str) else f"INVALID: study.description = {desc!r} (expected a string)"
 

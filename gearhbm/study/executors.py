@@ -16,6 +16,7 @@ import multiprocessing
 import os
 import re
 import signal
+import sys
 import threading
 import time
 import traceback
@@ -26,7 +27,7 @@ from pathlib import Path
 from gearhbm.errors import ConfigError
 from gearhbm.io import atomic_write_bytes
 from gearhbm.numerics.floquet import THREADS_ENV
-from gearhbm.progress import clock, log
+from gearhbm.progress import clock, is_terminal, log, log_interval
 from gearhbm.study.manifest import declared, inside, is_fresh, now
 
 
@@ -311,7 +312,7 @@ def run_tasks(tasks, directory: Path, stages: dict, old: dict, save, executor: E
         return []
     log(f"{len(todo)} task(s) to run", progress)
     futures, failed, seen = {}, [], set()
-    counter = _Counter(len(todo))
+    counter = TaskCounter(len(todo))
     idle_breaks = 0
     try:
         while todo:
@@ -376,19 +377,36 @@ def _died_with_worker(fut) -> bool:
         return False
 
 
-class _Counter:
-    """Counts, rate and ETA of a task list, for the per-task status line."""
+class TaskCounter:
+    """Counts, rate and ETA of a task list, for the per-task status line.
 
-    def __init__(self, total: int):
-        self.total, self.done, self.t0 = total, 0, time.perf_counter()
+    On a terminal every finished task gets its line. In a log (stderr not a terminal) a finished
+    task is reported only when :func:`gearhbm.progress.log_interval` seconds have passed since the
+    last line, and the last task always: a 400-case grid writes a line every ~10 s, not 400.
+    Failures are always reported.
+    """
+
+    def __init__(self, total: int, every: float | None = None, clock_fn=None):
+        self.clock = time.perf_counter if clock_fn is None else clock_fn
+        self.total, self.done, self.t0 = total, 0, self.clock()
+        self.every = (0.0 if is_terminal(sys.stderr) else log_interval()) if every is None else every
+        self._last = self.t0
 
     def tick(self) -> str:
         self.done += 1
-        elapsed = time.perf_counter() - self.t0
+        elapsed = self.clock() - self.t0
         rate = self.done / elapsed if elapsed > 0 else 0.0
         eta = (self.total - self.done) / rate if rate > 0 else 0.0
         return (f"[{self.done}/{self.total}, {rate:.3g} tasks/s, {clock(elapsed)} elapsed"
                 + (f", ETA {clock(eta)}]" if self.done < self.total else "]"))
+
+    def due(self) -> bool:
+        """Report the task just counted (see the class notes)."""
+        now = self.clock()
+        if self.every <= 0 or self.done >= self.total or now - self._last >= self.every:
+            self._last = now
+            return True
+        return False
 
 
 def _mark_running(todo, stages) -> None:
@@ -419,7 +437,8 @@ def _record(fut, t, directory, stages, failed, counter, progress) -> None:
     if rec["status"] != "completed":
         entry["error"] = f"the solver ended with status {rec['status']}"
         failed.append(t.stage)
-    log(f"{t.stage}: {rec['status']} in {rec['wall_time_s']:.1f} s {counter.tick()}", progress)
+    line = f"{t.stage}: {rec['status']} in {rec['wall_time_s']:.1f} s {counter.tick()}"
+    log(line, progress and (rec["status"] != "completed" or counter.due()))
 
 
 def _harvest(futures, seen, directory, stages, failed, counter, progress) -> None:
