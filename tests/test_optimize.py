@@ -216,7 +216,8 @@ def test_optimization_study_runs_records_and_resumes(tmp_path):
     assert m["summary"]["improvement"] > 0.4
     assert (tmp_path / "figures/before_after.png").is_file()
     m2 = run_optimization(tmp_path, progress=False)         # the start is recorded: skipped
-    assert read_csv(tmp_path / "results/designs_tried.csv")["wall_time_s"][0] == tried["wall_time_s"][0]
+    again = read_csv(tmp_path / "results/designs_tried.csv")
+    assert "wall_time_s" not in again and again["nlp_iterations"][0] == tried["nlp_iterations"][0]
     assert np.isclose(m2["summary"]["optimum"]["C11"], m["summary"]["optimum"]["C11"], rtol=1e-10)
 
 

@@ -60,8 +60,12 @@ def _design_cols(prefix, names, d):
     return {f"{prefix}{n}": float(x) for n, x in zip(names, d)}
 
 
-def run_grid(study, exact, directory, h, show):
-    """Reference: exact continuation at every grid value of one variable (resumable)."""
+def run_grid(study, exact, directory, h, show, times=None):
+    """Reference: exact continuation at every grid value of one variable (resumable).
+
+    The wall time of each point goes to `times` (the run record), not into grid.csv.
+    """
+    times = [] if times is None else times
     name, points = study.grid
     k = [v.name for v in study.variables].index(name)
     v = study.variables[k]
@@ -78,14 +82,14 @@ def run_grid(study, exact, directory, h, show):
         t0 = time.perf_counter()
         ver = verify_design(exact, d)
         rows.append({"config_hash": h, name: float(val), "objective": ver.objective,
-                     "hb_evaluations": exact.counter.total - before, "wall_time_s": time.perf_counter() - t0,
-                     "unstable_fraction": ver.unstable_fraction})
+                     "hb_evaluations": exact.counter.total - before, "unstable_fraction": ver.unstable_fraction})
+        times.append({"grid": float(val), "wall_time_s": round(time.perf_counter() - t0, 3)})
         write_rows_csv(directory / "results/grid.csv", rows)
         log(f"grid {i + 1}/{points}: {name} = {val:.4f}: peak {ver.objective:.5f}", show)
     return rows
 
 
-def _verify_and_correct(study, prob, exact, rows, names, h, directory, branches, show):
+def _verify_and_correct(study, prob, exact, rows, names, h, directory, branches, show, times):
     """Verify the best NLP optimum; while the verified peak and the NLP's disagree, correct the model.
 
     A round: exact continuation with Floquet at the candidate (the honest HBM objective); if it
@@ -101,13 +105,13 @@ def _verify_and_correct(study, prob, exact, rows, names, h, directory, branches,
         # (an NLP value is optimistic only where the model misses a peak, which verification shows).
         if float(r["nlp_objective"]) >= best:
             break
-        rows = _verify_chain(study, prob, exact, rows, names, h, directory, branches, show, r)
+        rows = _verify_chain(study, prob, exact, rows, names, h, directory, branches, show, r, times)
         ver = [float(x["verified_hbm_stable"]) for x in rows if str(x["stage"]).startswith("verify")]
         best = min([v for v in ver if np.isfinite(v)] + [np.inf])
     return rows
 
 
-def _verify_chain(study, prob, exact, rows, names, h, directory, branches, show, r):
+def _verify_chain(study, prob, exact, rows, names, h, directory, branches, show, r, times):
     o = study.nlp
     d, nlp_val, src = np.array([float(r[n]) for n in names]), float(r["nlp_objective"]), int(r["start"])
     for k in range(o.verify_rounds):
@@ -118,8 +122,8 @@ def _verify_chain(study, prob, exact, rows, names, h, directory, branches, show,
                      **_design_cols("", names, d), "nlp_objective": nlp_val, "nlp_status": "", "nlp_success": 1,
                      "nlp_iterations": 0, "n_peaks": 0, "verified_hbm_stable": ver.hbm_stable,
                      "unstable_fraction": ver.unstable_fraction,
-                     "hb_evaluations": prob.counter.total - c0 + exact.counter.total - e0,
-                     "wall_time_s": round(time.perf_counter() - t0, 2)})
+                     "hb_evaluations": prob.counter.total - c0 + exact.counter.total - e0})
+        times.append({"stage": f"verify{k}", "start": src, "wall_time_s": round(time.perf_counter() - t0, 2)})
         write_rows_csv(directory / TRIED, rows)
         log(f"verify {k}: {np.round(d, 5).tolist()}: NLP {nlp_val:.5f}, verified (HBM) {ver.hbm_stable:.5f}", show)
         if not np.isfinite(ver.hbm_stable) or abs(ver.hbm_stable - nlp_val) <= o.verify_tol * ver.hbm_stable \
@@ -132,7 +136,8 @@ def _verify_chain(study, prob, exact, rows, names, h, directory, branches, show,
                      **_design_cols("", names, res.d), "nlp_objective": res.objective, "nlp_status": res.status,
                      "nlp_success": int(res.success), "nlp_iterations": res.iterations, "n_peaks": len(ws.peaks),
                      "verified_hbm_stable": np.nan, "unstable_fraction": np.nan,
-                     "hb_evaluations": prob.counter.total - c0, "wall_time_s": round(time.perf_counter() - t0, 2)})
+                     "hb_evaluations": prob.counter.total - c0})
+        times.append({"stage": f"correct{k}", "start": src, "wall_time_s": round(time.perf_counter() - t0, 2)})
         write_rows_csv(directory / TRIED, rows)
         if not res.success:
             break
@@ -140,12 +145,15 @@ def _verify_chain(study, prob, exact, rows, names, h, directory, branches, show,
     return rows
 
 
-def optimize_study(study, directory: Path, force: bool = False, progress: bool = True) -> tuple[dict, list[str]]:
+def optimize_study(study, directory: Path, force: bool = False, progress: bool = True) -> tuple[dict, list[str], dict]:
     """Multistart NLP, verification of the optimum and the baseline, the grid reference.
 
     Resumes from results/designs_tried.csv (and grid.csv) rows recorded with this config hash.
-    Returns the summary (also results/summary.json) and the files written.
+    Returns the summary (also results/summary.json), the files written, and the wall times of
+    this run's starts, verifications and grid points (for timing.json: the tables hold none, so
+    a rerun writes them byte for byte).
     """
+    times: list = []
     directory = Path(directory)
     h = study.config_hash
     names = [v.name for v in study.variables]
@@ -172,14 +180,14 @@ def optimize_study(study, directory: Path, force: bool = False, progress: bool =
                      "n_peaks": len(ws.peaks),
                      "verified_hbm_stable": np.nan if ver is None else ver.hbm_stable,
                      "unstable_fraction": np.nan if ver is None else ver.unstable_fraction,
-                     "hb_evaluations": nlp_prob.counter.total - c0 + exact.counter.total - e0,
-                     "wall_time_s": round(time.perf_counter() - t0, 2)})
+                     "hb_evaluations": nlp_prob.counter.total - c0 + exact.counter.total - e0})
+        times.append({"stage": "start", "start": j, "wall_time_s": round(time.perf_counter() - t0, 2)})
         write_rows_csv(directory / TRIED, rows)     # written as it goes: audit and resume
         log(f"start {j}: NLP {res.objective:.5f} ({res.status})"
             + ("" if ver is None else f", verified (HBM) {ver.hbm_stable:.5f}"), progress)
     branches = {}
     if peaks_only:
-        rows = _verify_and_correct(study, nlp_prob, exact, rows, names, h, directory, branches, progress)
+        rows = _verify_and_correct(study, nlp_prob, exact, rows, names, h, directory, branches, progress, times)
     ok = [r for r in rows if not np.isnan(float(r["verified_hbm_stable"]))]
     if not ok:
         raise ConvergenceError("no NLP optimum could be verified (every continuation left the band)")
@@ -201,7 +209,8 @@ def optimize_study(study, directory: Path, force: bool = False, progress: bool =
                "improvement": 1 - v_best.objective / v_base.objective,
                "optimizer_hb_evaluations": opt_cost}
     if study.grid is not None:
-        grid_rows = run_grid(study, exact, directory, h, progress)
+        grid_times: list = []
+        grid_rows = run_grid(study, exact, directory, h, progress, grid_times)
         g_best = min(grid_rows, key=lambda r: np.inf if np.isnan(float(r["objective"])) else float(r["objective"]))
         grid_cost = int(sum(float(r["hb_evaluations"]) for r in grid_rows))
         summary["grid"] = {"points": len(grid_rows), "best_objective": float(g_best["objective"]),
@@ -214,7 +223,10 @@ def optimize_study(study, directory: Path, force: bool = False, progress: bool =
             f"ratio {opt_cost / grid_cost:.3f}", progress)
     write_json(directory / "results/summary.json", summary)
     outs = [p for p in RESULT_FILES if (directory / p).is_file()]
-    return summary, outs
+    timing = {"designs_tried": times}
+    if study.grid is not None:
+        timing["grid"] = grid_times
+    return summary, outs, timing
 
 
 def draw_optimization_figures(directory: Path, study) -> list[str]:

@@ -10,10 +10,10 @@ READS = (("optimize",), (".csv", ".json"))
 
 def optimize(ctx) -> Outcome:
     # A forced run starts afresh; otherwise the starts recorded with this config are reused.
-    summary, outs = optimize_study(ctx.cfg.optimization, ctx.directory, force=ctx.memo.get("force", False),
-                                   progress=ctx.progress)
+    summary, outs, timing = optimize_study(ctx.cfg.optimization, ctx.directory, force=ctx.memo.get("force", False),
+                                           progress=ctx.progress)
     ctx.memo["summary"] = summary
-    return Outcome({"improvement": summary.get("improvement")}, outs, value=summary)
+    return Outcome({"improvement": summary.get("improvement")}, outs, value=summary, timing=timing)
 
 
 def draw(ctx) -> Outcome:
