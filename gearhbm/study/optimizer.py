@@ -52,6 +52,7 @@ def _recorded(directory: Path, h: str, name: str) -> list[dict]:
     if not p.is_file():
         return []
     cols = read_csv(p)
+    cols.pop("wall_time_s", None)           # tables written before the wall times moved to timing.json
     n = len(next(iter(cols.values()))) if cols else 0
     return [{k: cols[k][i] for k in cols} for i in range(n) if str(cols.get("config_hash", [""] * n)[i]) == h]
 
@@ -60,10 +61,12 @@ def _design_cols(prefix, names, d):
     return {f"{prefix}{n}": float(x) for n, x in zip(names, d)}
 
 
-def run_grid(study, exact, directory, h, show, times=None):
+def run_grid(study, exact, directory, h, show, times=None, force: bool = False):
     """Reference: exact continuation at every grid value of one variable (resumable).
 
-    The wall time of each point goes to `times` (the run record), not into grid.csv.
+    The wall time of each point goes to `times` (the run record), not into grid.csv. `force`
+    recomputes every point, as ``--force`` does the starts (a resumed point is read back from
+    the CSV, to 12 digits: a forced run gives the same summary as a first one).
     """
     times = [] if times is None else times
     name, points = study.grid
@@ -71,7 +74,7 @@ def run_grid(study, exact, directory, h, show, times=None):
     v = study.variables[k]
     # [0, 2 pi) for a periodic phase: the end point would repeat the start.
     values = np.linspace(v.lower, v.upper, points, endpoint=not name.lower() in ("phase", "gamma", "mesh_phase"))
-    rows = _recorded(directory, h, "results/grid.csv")
+    rows = [] if force else _recorded(directory, h, "results/grid.csv")
     done = {round(float(r[name]), 10) for r in rows}
     for i, val in enumerate(values):
         if round(float(val), 10) in done:
@@ -210,7 +213,7 @@ def optimize_study(study, directory: Path, force: bool = False, progress: bool =
                "optimizer_hb_evaluations": opt_cost}
     if study.grid is not None:
         grid_times: list = []
-        grid_rows = run_grid(study, exact, directory, h, progress, grid_times)
+        grid_rows = run_grid(study, exact, directory, h, progress, grid_times, force=force)
         g_best = min(grid_rows, key=lambda r: np.inf if np.isnan(float(r["objective"])) else float(r["objective"]))
         grid_cost = int(sum(float(r["hb_evaluations"]) for r in grid_rows))
         summary["grid"] = {"points": len(grid_rows), "best_objective": float(g_best["objective"]),
