@@ -143,7 +143,9 @@ def read_timing(directory: Path) -> dict:
 def read_record(directory: Path) -> dict:
     """The manifest with the run record of timing.json merged in (when there is one).
 
-    For display only (``gearhbm info``): the timing keys never overwrite the manifest's own.
+    The runner reads it so that a skipped stage keeps the wall time of the run that computed
+    it; the timing keys never overwrite the manifest's own (status, hashes, outputs), so what
+    runs is decided by manifest.json alone.
     """
     manifest = read_manifest(directory)
     timing = read_timing(directory)
