@@ -279,6 +279,7 @@ class StageChoices:
     """
 
     def names(self) -> tuple:
+        """The stage groups ``--only`` accepts (from the registry, loaded on this first call)."""
         from gearhbm.study.stages.registry import only_choices
         return only_choices()
 

@@ -393,6 +393,7 @@ class TaskCounter:
         self._last = self.t0
 
     def tick(self) -> str:
+        """Count one finished task; the ``[done/total, rate, elapsed, ETA]`` text of its line."""
         self.done += 1
         elapsed = self.clock() - self.t0
         rate = self.done / elapsed if elapsed > 0 else 0.0
