@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 
-from gearhbm import plotting
 from gearhbm.io import atomic_write_bytes, read_csv, write_rows_csv
 from gearhbm.results.engineering import has_scales
 from gearhbm.results.summary import branch_summary, chart_cases, grid_of, read_case, stable_count, summary_columns
@@ -21,7 +20,7 @@ from gearhbm.study.manifest import OK
 
 
 # --- the summary table ------------------------------------------------------------------------------
-SUMMARY, TIMING = "results/summary.csv", "results/timing.csv"
+SUMMARY = "results/summary.csv"
 
 
 class SummaryTable:
@@ -29,7 +28,7 @@ class SummaryTable:
 
     Every column is a pure function of the case's config (its files), so two runs of a study,
     wherever they ran, give the same bytes. Wall times and workers, which do differ from run to
-    run, go to ``results/timing.csv``.
+    run, go to the study's ``timing.json`` (with the rest of the run record).
     """
 
     def __init__(self, cfg, directory: Path, stages: dict):
@@ -66,11 +65,7 @@ class SummaryTable:
     def write(self) -> list[str]:
         header = summary_columns(self.axes, self.parameter, self.n_mesh, self.engineering)
         write_rows_csv(self.directory / SUMMARY, self.ordered(), header=header)
-        timing = [{"name": c.name, "status": (self.stages.get(s) or {}).get("status", "pending"),
-                   "wall_time_s": (self.stages.get(s) or {}).get("computed_wall_time_s", ""),
-                   "worker": (self.stages.get(s) or {}).get("worker", "")} for s, c in self.cases.items()]
-        write_rows_csv(self.directory / TIMING, timing, header=["name", "status", "wall_time_s", "worker"])
-        return [SUMMARY, TIMING]
+        return [SUMMARY]
 
 
 def summary_rows(ctx) -> list[dict]:
@@ -81,6 +76,7 @@ def summary_rows(ctx) -> list[dict]:
 
 def draw_case_figures(cfg, directory: Path, stages: dict) -> list[str]:
     """One overlaid figure per [figures] kind, a curve family per finished case."""
+    from gearhbm import plotting      # matplotlib only when drawing (`gearhbm check` stays light)
     families = []
     for c in cfg.cases:
         entry = stages.get(c.stage) or {}
@@ -110,6 +106,7 @@ def draw_case_figures(cfg, directory: Path, stages: dict) -> list[str]:
 
 def draw_maps(cfg, directory: Path, rows: list[dict]) -> list[str]:
     """Heat maps of the [maps] quantities over (x, y), and the stability chart over (Lambda, chart)."""
+    from gearhbm import plotting      # matplotlib only when drawing (`gearhbm check` stays light)
     mp, fmt, dpi = cfg.maps, cfg.figures.format, cfg.figures.dpi
     done = [r for r in rows if r["status"] in ("completed", "ended_early")]
     figs = {}
