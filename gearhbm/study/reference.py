@@ -19,8 +19,8 @@ from gearhbm.study import optimization_schema as opt
 from gearhbm.study.config import SECTIONS
 from gearhbm.study.grid import CASE_FIELDS, CASE_SECTIONS, GRID_FIELDS
 from gearhbm.study.maps import MapsSection
-from gearhbm.study.model_section import (CONVERTED, DIMENSIONLESS, EXPLICIT, GEARS, STIFFNESS_TABLE, TRAIN,
-                                         TRAIN_PART_NAMES, TRAIN_PARTS)
+from gearhbm.study.model_section import (CONVERTED, DIMENSIONLESS, EXPLICIT, GEARS, STIFFNESS_TABLE, TRAIN, TRAIN_GEAR,
+                                         TRAIN_MESH, TRAIN_PART_NAMES, TRAIN_PARTS, TRAIN_SHAFT)
 from gearhbm.study.schema import plain
 from gearhbm.study.sections import (BifurcationSection, ContinuationSection, FiguresSection, HbmSection,
                                     NiSection, RunSection, StabilitySection, StudySection,
@@ -29,7 +29,8 @@ from gearhbm.study.sections import (BifurcationSection, ContinuationSection, Fig
 # id of a docs block -> the keys its table lists
 TABLES = {
     "study": StudySection.FIELDS, "model": EXPLICIT, "stiffness_table": STIFFNESS_TABLE,
-    "model_converted": CONVERTED, "gears": GEARS, "hbm": HbmSection.FIELDS,
+    "model_converted": CONVERTED, "gears": GEARS, "train": TRAIN, "train_gear": TRAIN_GEAR,
+    "train_shaft": TRAIN_SHAFT, "train_mesh": TRAIN_MESH, "hbm": HbmSection.FIELDS,
     "continuation": ContinuationSection.FIELDS, "continuation_options": ContinuationSection.OPTIONS,
     "stability": StabilitySection.FIELDS, "stability_options": StabilitySection.OPTIONS,
     "ni": NiSection.FIELDS, "ni_options": NiSection.OPTIONS, "figures": FiguresSection.FIELDS,
