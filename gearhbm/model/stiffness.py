@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 
-import casadi as ca
 import numpy as np
 
 from gearhbm.errors import ConfigError
@@ -45,12 +44,18 @@ def contact_ratio_harmonics(contact_ratio, harmonics: int = 1,
     field : str
         Prefix of the field names in error messages (the study-file key).
     """
-    symbolic = isinstance(contact_ratio, (ca.MX, ca.SX))
+    # A CasADi symbol (the design NLP differentiates this formula): casadi is imported only then,
+    # so reading a study file or a preset never loads it.
+    symbolic = type(contact_ratio).__module__.startswith("casadi")
     eps = contact_ratio if symbolic else _check(f"{field}.contact_ratio", contact_ratio, 1.0, 2.0)
     r = _check(f"{field}.single_pair_ratio", single_pair_ratio, 0.0, 1.0, hi_ok=True)
     if not isinstance(harmonics, (int, np.integer)) or isinstance(harmonics, bool) or harmonics < 1:
         raise ConfigError(f"{field}.harmonics", harmonics, "an integer >= 1")
-    sin = ca.sin if symbolic else math.sin
+    if symbolic:
+        import casadi
+        sin = casadi.sin
+    else:
+        sin = math.sin
     if r == 0.5:
         # The general formula at r = 1/2, simplified (mean = eps / 2): the same doubles, and the
         # expression graph the design NLP has always differentiated.
