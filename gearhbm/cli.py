@@ -118,7 +118,8 @@ def info_text(params, source: str = "") -> str:
 def _cmd_info(args) -> int:
     params, source, _ = _params_for(args.target, args.convention)
     if args.json:
-        print(json.dumps(params.summary(), indent=2, default=str))
+        # general_form: y'' + C y' + K y + B (kappa * g(S y; b)) = f exactly as the solver uses it
+        print(json.dumps({**params.summary(), "general_form": params.general_form()}, indent=2, default=str))
     else:
         print(info_text(params, source))
     return EXIT_OK

@@ -127,3 +127,33 @@ def test_repository_studies_pass_check(capsys):
     assert main(["check", *dirs]) == 0
     assert "INVALID" not in (capsys.readouterr(), main(["list", "--studies", str(root)]),
                              capsys.readouterr().out)[2]
+
+
+def test_info_json_prints_the_general_form_the_solver_uses(tmp_path, capsys):
+    """The flexible reducer: `gearhbm info --json` carries C, K, B, S, b, f of the general form,
+    and they rebuild the solver's element equations (K + B kappa g(S y) = W diag(kappa) g)."""
+    import numpy as np
+    from gearhbm.model.parameter_sets import trains
+    from gearhbm.study.config import loads_study
+    text = trains.toml_snippet("three-stage-reducer-flexible") + """
+[hbm]
+harmonics = 27
+time_points = 256
+
+[continuation]
+start = 0.2
+stop = 0.6
+"""
+    d = tmp_path / "s"
+    d.mkdir()
+    (d / "study.toml").write_text(text)
+    assert main(["info", str(d), "--json"]) == 0
+    form = json.loads(capsys.readouterr()[0])["general_form"]
+    p = loads_study(text).params()
+    C, K, B, S = (np.array(form[k], float) for k in ("C", "K", "B", "S"))
+    assert np.array_equal(C, p.damping) and S.shape == (3, 4) and K.shape == (4, 4)
+    y = np.array([1.7, -1.3, 2.2, 0.4])                  # mesh deflections beyond the backlash
+    b = np.array(form["b"])                              # one per mesh
+    g = y.copy()                                         # the solver's g: dead zone on meshes, linear shaft
+    g[list(p.meshes)] -= np.sign(y[list(p.meshes)]) * b
+    assert np.allclose(K @ y + B @ (S @ y - np.sign(S @ y) * b), p.stiffness @ g)
