@@ -73,6 +73,9 @@ def every_figure() -> dict:
     sweeps = [("up", sweep_columns("up")), ("down", sweep_columns("down"))]
     figs = plotting.study_figures(("rms", "mean", "harmonics"), branch=branch, special=special, sweeps=sweeps,
                                   n_mesh=2, xlim=(0.2, 2.6), title="synthetic study", status="max_steps")
+    figs["rms_rpm"] = plotting.study_figures(("rms",), branch=branch, special=special, sweeps=sweeps, n_mesh=2,
+                                             xlim=(0.2, 2.6), title="a train with gear data",
+                                             rpm_per_lambda=1177.19)["rms"]
     families = [{"label": label, "branch": branch_columns(shift=0.1 * k), "special": special_columns(),
                  "sweeps": sweeps if k == 0 else [], "status": "step_too_small" if k == 2 else "completed"}
                 for k, label in enumerate(["Gamma = 0", "Gamma = pi", LONG_LABEL])]
@@ -234,3 +237,12 @@ def test_poincare_table_lives_in_results_and_plotting_reexports_it():
     assert list(table["period"]) == [1] * 5 + [2] * 8
     assert list(table["k"]) == [0] * 5 + [0] * 4 + [1] * 4
     assert np.isfinite(table["p1"]).all() and np.isfinite(table["p2"]).all()
+
+
+def test_a_train_with_gear_data_has_an_rpm_axis_on_top():
+    fig = FIGURES["rms_rpm"]
+    top = [c for ax in fig.axes for c in ax.child_axes]
+    assert len(top) == 1 and top[0].get_xlabel() == "input speed [rpm]"
+    fig.canvas.draw()
+    lo, hi = top[0].get_xlim()
+    assert lo == pytest.approx(0.2 * 1177.19) and hi == pytest.approx(2.6 * 1177.19)
