@@ -57,8 +57,11 @@ def test_json_schema_covers_every_committed_study():
 
 def test_json_schema_types_and_ranges():
     hbm = reference.json_schema()["properties"]["hbm"]["properties"]
-    assert hbm["harmonics"] == {"type": "integer", "minimum": 1, "default": 3,
-                                "description": hbm["harmonics"]["description"]}
+    # an integer R, or one R_j per base frequency (multi-frequency HB)
+    assert hbm["harmonics"]["oneOf"] == [{"type": "integer", "minimum": 1},
+                                         {"type": "array", "items": {"type": "integer"}}]
+    assert hbm["harmonics"]["default"] == 3
+    assert hbm["method"]["enum"] == ["period_one", "multi_frequency"]
     assert hbm["aft"]["enum"] == ["sampled", "resolved"]
 
 

@@ -32,6 +32,7 @@ from gearhbm.study.grid import CASE_SECTIONS, build_cases, case_axes
 from gearhbm.study.maps import MapsSection
 from gearhbm.study.model_section import (DIMENSIONLESS_KEYS, GEAR_KEYS, STIFFNESS_TABLE_KEYS,
                                          ModelSection)
+from gearhbm.study.schema import in_section
 from gearhbm.study.sections import (FIGURE_FORMATS, FIGURE_IDS, FIGURE_KINDS, LAMBDA_NAMES,
                                     STUDY_KINDS, SWEEPS, BifurcationSection, ContinuationSection,
                                     FiguresSection, HbmSection, NiSection, RunSection, StabilitySection,
@@ -159,6 +160,11 @@ class StudyConfig:
         p = self.model.params() if p is None else p
         if window is None:
             window = _model_checks(p, self.model)
+        if self.hbm.multi_frequency:
+            self._check_multi_frequency(p)
+            for key in ("start", "stop"):
+                res.check_lambda(f"continuation.{key}", getattr(self.continuation, key), window)
+            return p
         q = p.common_denominator
         needed = p.n_force_harmonics * q * self.hbm.period_multiple
         if needed > self.hbm.harmonics:
@@ -174,6 +180,38 @@ class StudyConfig:
                 raise ConfigError("continuation.parameter", par, err.valid) from None
         self._check_resources(p, q, window)
         return p
+
+    def _check_multi_frequency(self, p: ModelParams) -> None:
+        """The torus basis of multi-frequency HB, checked without building it (NumPy only)."""
+        from gearhbm.numerics.torus_basis import TorusBasis
+        from gearhbm.numerics.multi_frequency import COMMENSURATE, torus_excitation
+        if self.kind != "single":
+            raise ConfigError("hbm.method", self.hbm.method, 'period_one in a multi-case or bifurcation study '
+                              '(multi_frequency runs single studies)')
+        if self.continuation.parameter not in LAMBDA_NAMES:
+            raise ConfigError("continuation.parameter", self.continuation.parameter,
+                              'Lambda with method = "multi_frequency"')
+        if self.subharmonics is not None:
+            raise ConfigError("subharmonics", self.subharmonics.to_dict(), 'absent with method = "multi_frequency" '
+                              "(period-m branches are period-one HB)")
+        try:
+            ex = torus_excitation(p, self.hbm.mesh_ratios)
+        except ArgumentError as err:
+            raise ConfigError("hbm.mesh_ratios", self.hbm.mesh_ratios, err.valid) from None
+        d = len(ex.rates)
+        R, Q = self.hbm.base_harmonics(d), self.hbm.base_time_points(d)
+        if len(R) != d:
+            raise ConfigError("hbm.harmonics", list(R), f"{d} integers: the train has {d} distinct mesh "
+                              f"frequencies (ratios {', '.join(f'{r:g}' for r in ex.rates)})")
+        try:
+            basis = TorusBasis(list(R), list(Q), self.hbm.truncation)
+        except ArgumentError as err:
+            raise in_section(err, "hbm", ("harmonics", "time_points")) from None
+        small = basis.smallest_frequency(ex.rates)
+        if small < COMMENSURATE:
+            raise ConfigError("hbm.mesh_ratios", list(ex.rates), "incommensurate mesh frequencies: these are "
+                              f"commensurate within the basis (min |k . r| = {small:.2g}); use "
+                              'method = "period_one" on their common fundamental')
 
     def _check_mesh_harmonics(self, p: ModelParams) -> None:
         """Refuse a basis that misses the first harmonic of a mesh frequency (it would "solve" a
@@ -191,6 +229,8 @@ class StudyConfig:
 
     def basis_warnings(self, p: ModelParams | None = None) -> list[str]:
         """Warnings about the HB basis: meshes whose third harmonic it does not hold."""
+        if self.hbm.multi_frequency:
+            return []                  # its basis is on the mesh frequencies themselves
         p = self.params() if p is None else p
         short = {l: o for l, o in p.mesh_orders(self.hbm.period_multiple).items() if 3 * o > self.hbm.harmonics}
         if not short:

@@ -13,6 +13,7 @@ from gearhbm.results.records import Branch
 from gearhbm.results.status import Status
 from gearhbm.study.config import build_model
 from gearhbm.study.interrupts import guarded
+from gearhbm.study import torus
 from gearhbm.study.schema import in_section
 from gearhbm.study.stages.base import Outcome, Stage
 
@@ -71,6 +72,8 @@ def special_header(parameter: str, n_mesh: int) -> list[str]:
 
 def run(ctx) -> Outcome:
     cfg, sub = ctx.cfg, ctx.sub
+    if cfg.hbm.multi_frequency:            # quasi-periodic motions: the torus branch (study/torus.py)
+        return torus.run_branch(ctx)
     c = cfg.continuation
     hb = harmonic_balance(cfg)
     bar = Progress("hbm", c.parameter, c.start, c.stop, enabled=None if ctx.progress else False)

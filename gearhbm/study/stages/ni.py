@@ -11,18 +11,23 @@ from gearhbm.progress import Progress
 from gearhbm.results.records import SweepResult
 from gearhbm.results.status import Status
 from gearhbm.study.config import build_model
+from gearhbm.study import torus
 from gearhbm.study.interrupts import guarded
 from gearhbm.study.stages.base import Outcome, Stage
 
 
 def ni_hash(cfg, direction: str) -> str:
     # "files": 2 since the sweeps also save their arrays (.npz) for the verification stage.
-    return sha256_text(json.dumps({"direction": direction, "sections": cfg.section_hash("model", "ni"),
-                                   "files": 2}))
+    payload = {"direction": direction, "sections": cfg.section_hash("model", "ni"), "files": 2}
+    if cfg.hbm.multi_frequency:        # each point also solves HB from the record: [hbm] counts
+        payload["sections"] = cfg.section_hash("model", "ni", "hbm")
+    return sha256_text(json.dumps(payload))
 
 
 def run_sweep(ctx, direction: str) -> Outcome:
     cfg, sub = ctx.cfg, ctx.sub
+    if cfg.hbm.multi_frequency:            # NI at the basis' mesh ratios, with HB from each record
+        return torus.run_sweep(ctx, direction)
     ni = cfg.ni
     model = build_model(cfg, smoothing=ni.smoothing)
     grid = ni.grid()

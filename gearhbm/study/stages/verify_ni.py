@@ -34,5 +34,6 @@ STAGE = Stage(
     config_hash=lambda cfg, inputs: hash_of({"sections": cfg.section_hash("model", "verification"),
                                              "inputs": dict(sorted(inputs.items()))}),
     outputs=lambda cfg: ("results/hbm_vs_ni.csv",), writes_all=True, run=run,
-    enabled=lambda cfg: cfg.verification is not None and cfg.ni is not None)
+    # multi-frequency HB: each torus NI point carries its own HB comparison (study/torus.py)
+    enabled=lambda cfg: cfg.verification is not None and cfg.ni is not None and not cfg.hbm.multi_frequency)
 STAGES = (STAGE,)

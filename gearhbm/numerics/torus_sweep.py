@@ -1,0 +1,148 @@
+"""Numerical integration of a train whose meshes run at any (float) frequency ratios, swept in
+Lambda, for comparison with multi-frequency HB point by point.
+
+The equations are those of :class:`~gearhbm.numerics.multi_frequency.MultiFrequencyHB` (the same
+``TorusExcitation``), integrated by CasADi CVODES in the time s = Lambda t / (2 pi) counted in
+mesh-1 cycles. A sweep steps Lambda up or down, each point starting from the last state of the
+previous one (as a run-up on a test rig), settles for `transient` cycles, then records `record`
+cycles. From the record:
+
+* ``period``: m when the mesh-1 Poincare section repeats after m cycles (m <= max_period), else 0;
+* ``on_torus``: the section is a closed curve in the phase of base 2
+  (:func:`~gearhbm.numerics.torus_record.torus_test`);
+* the response on the torus basis, by a least-squares fit
+  (:func:`~gearhbm.numerics.torus_record.fit_torus`): rms at each mesh's orders, true rms, mean;
+* the HB solution at the same Lambda, started from that fit, so both describe the same motion;
+  its rms beside NI's, and their largest relative difference.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from gearhbm.errors import ArgumentError, ConvergenceError
+from gearhbm.model.clearance import dead_zone
+from gearhbm.numerics.multi_frequency import MultiFrequencyHB
+from gearhbm.numerics.torus_record import fit_torus, torus_test
+
+
+@dataclass(frozen=True)
+class TorusSweepOptions:
+    """Integration of one sweep point (counts in mesh-1 cycles 2 pi / Lambda)."""
+
+    transient: int = 300
+    record: int = 200
+    samples_per_cycle: int = 32
+    max_period: int = 16
+    period_tol: float = 1e-6
+    rtol: float = 1e-9
+    atol: float = 1e-11
+
+    def __post_init__(self):
+        for name in ("transient", "record", "samples_per_cycle", "max_period"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
+                raise ArgumentError(name, getattr(self, name), "an integer >= 1")
+        if self.record < 2 * self.max_period:
+            raise ArgumentError("record", self.record, f">= 2 max_period = {2 * self.max_period} cycles")
+
+
+def _integrators(ex, opts: TorusSweepOptions, smoothing: float = 0.0):
+    """CVODES in s (mesh-1 cycles) with parameters (Lambda, s0): the settle run and the record."""
+    L = ex.n_coordinates
+    s = ca.SX.sym("s")
+    y = ca.SX.sym("y", 2 * L)
+    par = ca.SX.sym("p", 2)
+    lam, s0 = par[0], par[1]
+    t = 2 * np.pi * (s + s0) / lam
+    z, v = y[:L], y[L:]
+    force = []
+    for l, j in enumerate(ex.base_of):
+        if j is None:
+            force.append(z[l])
+            continue
+        th = ex.rates[j] * lam * t + ex.phases[l]
+        kap = 1
+        for h, (a, b) in enumerate(ex.stiffness_harmonics[l], start=1):
+            kap = kap + a * ca.cos(h * th) + b * ca.sin(h * th)
+        force.append(kap * dead_zone(z[l], float(ex.b[l]), smoothing or None))
+    f = [float(ex.f[i]) + sum(c * ca.cos(h * lam * t) + d * ca.sin(h * lam * t)
+                              for h, (c, d) in enumerate(ex.force_harmonics[i], start=1)) for i in range(L)]
+    acc = [f[i] - sum(float(ex.C[i, k]) * v[k] + float(ex.W[i, k]) * force[k] for k in range(L)) for i in range(L)]
+    rhs = ca.vertcat(v, *acc) * (2 * np.pi / lam)
+    dae = {"x": y, "t": s, "p": par, "ode": rhs}
+    o = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": 200000}
+    settle = ca.integrator("torus_settle", "cvodes", dae, 0.0, [float(opts.transient)], o)
+    grid = np.arange(1, opts.record * opts.samples_per_cycle + 1) / opts.samples_per_cycle
+    record = ca.integrator("torus_record", "cvodes", dae, 0.0, grid.tolist(), o)
+    return settle, record, grid
+
+
+def _period(section: np.ndarray, max_period: int, tol: float) -> int:
+    """Smallest m <= max_period such that each of the last max_period section points equals the
+    one m cycles before it (to tol of the largest state), else 0 (not periodic)."""
+    scale = max(float(np.max(np.abs(section))), 1e-12)
+    last = section[-max_period:]
+    for m in range(1, max_period + 1):
+        before = section[-max_period - m:len(section) - m]
+        if np.max(np.abs(last - before)) <= tol * scale:
+            return m
+    return 0
+
+
+def sweep_torus(hb: MultiFrequencyHB, lams, options: TorusSweepOptions | None = None, y0=None,
+                callback=None) -> dict:
+    """NI at each Lambda of `lams` (in that order), with the HB point started from its record.
+
+    Returns columns: Lambda, period, on_torus, curve_jump, fit_misfit; per coordinate l,
+    p{l}_rms (its mesh orders), p{l}_rms_true, p{l}_mean from the NI record; hb_p{l}_rms from the
+    HB solution and hb_max_rel_diff (NaN where HB did not converge).
+    """
+    opts = options or TorusSweepOptions()
+    ex = hb.excitation
+    L = ex.n_coordinates
+    settle, record, grid = _integrators(ex, opts, hb.smoothing)   # the HB's dead zone (exact or smoothed)
+    y = np.concatenate([hb.static_guess().reshape(L, -1)[:, 0], np.zeros(L)]) if y0 is None else np.asarray(y0, float)
+    cols: dict = {k: [] for k in ("Lambda", "period", "on_torus", "curve_jump", "fit_misfit", "hb_max_rel_diff")}
+    for l in range(L):
+        for k in ("rms", "rms_true", "mean"):
+            cols[f"p{l + 1}_{k}"] = []
+        cols[f"hb_p{l + 1}_rms"] = []
+    s0 = 0.0
+    spc = opts.samples_per_cycle
+    for i, lam in enumerate(np.asarray(lams, float)):
+        y = np.asarray(settle(x0=y, p=[lam, s0])["xf"]).ravel()
+        s0 += opts.transient
+        X = np.asarray(record(x0=y, p=[lam, s0])["xf"])                      # 2L x n
+        t = 2 * np.pi * (s0 + grid) / lam
+        section = X[:, spc - 1::spc].T                                       # state at each whole cycle
+        y = X[:, -1].copy()
+        s0 += opts.record
+        period = _period(section, opts.max_period, opts.period_tol)
+        curve = torus_test(section, t[spc - 1::spc], lam, ex.rates[1]) if len(ex.rates) > 1 else None
+        fit = fit_torus(t, X[:L], hb.basis, ex.rates, lam)
+        cols["Lambda"].append(float(lam))
+        cols["period"].append(period)
+        cols["on_torus"].append(int(curve.on_torus) if curve is not None else 0)
+        cols["curve_jump"].append(curve.largest_jump if curve is not None else np.nan)
+        cols["fit_misfit"].append(fit.residual_norm)
+        ni_rms = []
+        for l, base in enumerate(ex.base_of):
+            r = fit.mesh_order_rms(0 if base is None else base)[l]
+            ni_rms.append(r)
+            cols[f"p{l + 1}_rms"].append(r)
+            cols[f"p{l + 1}_rms_true"].append(fit.true_rms()[l])
+            cols[f"p{l + 1}_mean"].append(fit.mean()[l])
+        try:
+            sol = hb.solve(lam, x0=fit.x)
+            hb_rms = [sol.mesh_order_rms(0 if base is None else base)[l] for l, base in enumerate(ex.base_of)]
+            diff = max(abs(a / b - 1) for a, b in zip(hb_rms, ni_rms) if b > 0)
+        except ConvergenceError:
+            hb_rms, diff = [np.nan] * L, np.nan
+        for l in range(L):
+            cols[f"hb_p{l + 1}_rms"].append(hb_rms[l])
+        cols["hb_max_rel_diff"].append(diff)
+        if callback is not None:
+            callback(i + 1, float(lam))
+    return {k: np.asarray(v) for k, v in cols.items()}
