@@ -85,6 +85,24 @@ def _bordered_newton(hb, x, lam, tangent, y_pred, tol, max_iter):
     raise ConvergenceError("corrector did not converge")
 
 
+def _tangent(hb, x, lam, previous):
+    """Unit tangent of the branch at (x, lam): the null vector of [dr/dx, dr/dLambda], oriented
+    along `previous` (a secant would lag behind a sharply curving branch near a fold, and its
+    predictor then lands too far for the corrector's acceptance rule)."""
+    _, J, dl = hb.jacobian(x, lam)
+    n = hb.n
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n], M[n] = J, dl, previous
+    rhs = np.zeros(n + 1)
+    rhs[n] = 1.0
+    try:
+        t = np.linalg.solve(M, rhs)
+    except np.linalg.LinAlgError:
+        return previous
+    t /= np.linalg.norm(t)
+    return t if t @ previous >= 0 else -t
+
+
 def trace(hb: MultiFrequencyHB, start: float, stop: float, ds: float = 0.01, ds_min: float = 1e-5,
           ds_max: float = 0.05, max_steps: int = 5000, tol: float = 1e-9, x0=None, stability: bool = True,
           callback=None, **stability_options) -> TorusBranch:
@@ -134,8 +152,7 @@ def trace(hb: MultiFrequencyHB, start: float, stop: float, ds: float = 0.01, ds_
         if ds < ds_min:
             status, message = Status.STEP_TOO_SMALL, f"step below ds_min = {ds_min:g} at Lambda = {lams[-1]:.6g}"
             break
-        step = y_new - y
-        tangent = step / np.linalg.norm(step)
+        tangent = _tangent(hb, x_new, lam_new, tangent)
         xs.append(x_new)
         lams.append(float(lam_new))
         if callback is not None:
