@@ -50,6 +50,7 @@ def test_a_multi_frequency_study_traces_the_torus_and_compares_it_with_ni(tmp_pa
     assert list(sweep["Lambda"]) == [1.3, 1.4, 1.5, 1.6]
     assert all(p == 0 for p in sweep["period"]) and all(t == 1 for t in sweep["on_torus"])   # sqrt(2): a torus
     assert max(sweep["hb_max_rel_diff"]) < 1e-3          # HB from each NI record: the same motion
+    assert all(s == 1 for s in sweep["hb_stable"])       # and stable, as NI, which settled on it
     assert (d / "figures/rms.png").stat().st_size > 0
 
 

@@ -26,6 +26,7 @@ from gearhbm.errors import ArgumentError, ConvergenceError
 from gearhbm.model.clearance import dead_zone
 from gearhbm.numerics.multi_frequency import MultiFrequencyHB
 from gearhbm.numerics.torus_record import fit_torus, torus_test
+from gearhbm.numerics.torus_stability import lyapunov_exponents
 
 
 @dataclass(frozen=True)
@@ -92,19 +93,21 @@ def _period(section: np.ndarray, max_period: int, tol: float) -> int:
 
 
 def sweep_torus(hb: MultiFrequencyHB, lams, options: TorusSweepOptions | None = None, y0=None,
-                callback=None) -> dict:
+                callback=None, stability: bool = True) -> dict:
     """NI at each Lambda of `lams` (in that order), with the HB point started from its record.
 
     Returns columns: Lambda, period, on_torus, curve_jump, fit_misfit; per coordinate l,
     p{l}_rms (its mesh orders), p{l}_rms_true, p{l}_mean from the NI record; hb_p{l}_rms from the
-    HB solution and hb_max_rel_diff (NaN where HB did not converge).
+    HB solution and hb_max_rel_diff (NaN where HB did not converge); hb_stable, that HB point's
+    Lyapunov verdict (1, 0, -1: undecided or not computed), so stability and NI compare too.
     """
     opts = options or TorusSweepOptions()
     ex = hb.excitation
     L = ex.n_coordinates
     settle, record, grid = _integrators(ex, opts, hb.smoothing)   # the HB's dead zone (exact or smoothed)
     y = np.concatenate([hb.static_guess().reshape(L, -1)[:, 0], np.zeros(L)]) if y0 is None else np.asarray(y0, float)
-    cols: dict = {k: [] for k in ("Lambda", "period", "on_torus", "curve_jump", "fit_misfit", "hb_max_rel_diff")}
+    cols: dict = {k: [] for k in ("Lambda", "period", "on_torus", "curve_jump", "fit_misfit", "hb_max_rel_diff",
+                                  "hb_stable")}
     for l in range(L):
         for k in ("rms", "rms_true", "mean"):
             cols[f"p{l + 1}_{k}"] = []
@@ -138,8 +141,10 @@ def sweep_torus(hb: MultiFrequencyHB, lams, options: TorusSweepOptions | None = 
             sol = hb.solve(lam, x0=fit.x)
             hb_rms = [sol.mesh_order_rms(0 if base is None else base)[l] for l, base in enumerate(ex.base_of)]
             diff = max(abs(a / b - 1) for a, b in zip(hb_rms, ni_rms) if b > 0)
+            st = lyapunov_exponents(sol, ex, cycles=100).stable if stability else None
         except ConvergenceError:
-            hb_rms, diff = [np.nan] * L, np.nan
+            hb_rms, diff, st = [np.nan] * L, np.nan, None
+        cols["hb_stable"].append(-1 if st is None else int(st))
         for l in range(L):
             cols[f"hb_p{l + 1}_rms"].append(hb_rms[l])
         cols["hb_max_rel_diff"].append(diff)

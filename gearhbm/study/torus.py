@@ -105,7 +105,8 @@ def run_sweep(ctx, direction: str) -> Outcome:
                              atol=float(n.get("atol", 1e-11)))
     bar = Progress(f"ni {direction}", "Lambda", total=len(lam), enabled=None if ctx.progress else False)
     try:
-        cols = sweep_torus(hb, lam, opts, callback=_checked(lambda i, x: bar.sweep_callback(i, len(lam), x)))
+        cols = sweep_torus(hb, lam, opts, callback=_checked(lambda i, x: bar.sweep_callback(i, len(lam), x)),
+                           stability=cfg.stability.enabled)
     finally:
         bar.close()
     res = ctx.directory / sub
