@@ -78,8 +78,8 @@ def _mesh_ratios(name, value, values):
         '(periodic motions). `"multi_frequency"`: HB on one base frequency per distinct mesh frequency '
         "(quasi-periodic motions, incommensurate or large-denominator mesh ratios; "
         "`gearhbm.numerics.multi_frequency`)", choices=HB_METHODS, omit_default=True),
-    Key("truncation", "string", "box", 'multi-frequency basis: `"box"` |k_j| <= R_j, `"diamond"` '
-        "sum |k_j| / R_j <= 1", choices=TRUNCATIONS, omit_default=True),
+    Key("truncation", "string", "box", 'multi-frequency basis: `"box"` abs(k_j) <= R_j, `"diamond"` '
+        "sum abs(k_j) / R_j <= 1", choices=TRUNCATIONS, omit_default=True),
     Key("mesh_ratios", "list", None, "multi-frequency HB only: the mesh frequency ratios n_l as numbers "
         "(e.g. `[1, 1.4142135623730951]` for an irrational ratio), replacing the model's rational ones",
         parse=_mesh_ratios, type_doc="list of numbers > 0", default_doc="the model's")))
