@@ -61,7 +61,7 @@ def run_branch(ctx) -> Outcome:
     bar = Progress("hbm (multi-frequency)", "Lambda", c.start, c.stop, enabled=None if ctx.progress else False)
     try:
         branch = trace(hb, c.start, c.stop, ds=o.ds, ds_min=o.ds_min, ds_max=o.ds_max, max_steps=o.max_steps,
-                       tol=max(o.tol, 1e-10), stability=cfg.stability.enabled,
+                       stability=cfg.stability.enabled,      # its own tol (a 2-norm: 1e-9)
                        callback=_checked(lambda n, lam: bar.continuation_callback(lam, n)))
     finally:
         bar.close()
