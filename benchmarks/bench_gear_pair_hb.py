@@ -5,8 +5,10 @@
 
     python benchmarks/bench_gear_pair_hb.py [--other-python PATH] [--iterate]
 
-First the cost of one Newton iterate (residual and exact Jacobian at R = 15, Q = 256) by gearhbm
-and by a plain NumPy/BLAS evaluation of the same equations (``NumpyIterate``), checked to agree.
+First the cost of one Newton iterate (residual and exact Jacobian at R = 15, Q = 256) by gearhbm,
+by gearhbm with the dense AFT operators of before issue 13 item 3 (``DenseOperatorIterate``,
+checked bit-identical), and by a plain NumPy/BLAS evaluation of the same equations
+(``NumpyIterate``), checked to agree.
 
 gearhbm: pseudo-arclength continuation in W through the folds, Floquet stability at every point
 (and once without). The other code: mousai 0.3.1 (PyPI, J. Slater; `hb_time`, time-domain HB
@@ -37,6 +39,7 @@ import gearhbm  # noqa: E402
 from gearhbm import fourier
 from gearhbm.numerics.continuation import ContinuationOptions, continuation
 from gearhbm.numerics.floquet import FloquetOptions
+from gearhbm.numerics.hb_functions import BufferedCall
 from gearhbm.numerics.hbm import HarmonicBalance
 from gearhbm.model.params import ModelParams
 
@@ -135,8 +138,26 @@ class NumpyIterate:
         return r, J
 
 
+class DenseOperatorIterate:
+    """gearhbm's iterate as it was before issue 13 item 3 (every entry of the product operator T,
+    D and D^2 stored, B = repmat(b)), through the same buffered call and the old Lambda test:
+    the "before" of the same run. Same doubles as ``HarmonicBalance.jacobian``."""
+
+    def __init__(self, hb: HarmonicBalance):
+        f = hb.build_functions(sparse_operators=False).jacobian_lambda
+        n, m = hb.n, hb.model.layout.size
+        self.n, self.e = n, np.eye(m)[0]
+        self.call = BufferedCall(f, [n, m], [n, n * n, n])
+
+    def __call__(self, x, P, dP):
+        assert dP[0] == 1.0 and np.array_equal(dP, self.e)
+        r, J, jp = self.call(x, P)
+        return r, J.reshape(self.n, self.n, order="F"), jp
+
+
 def per_iterate(repeat: int = 2000):
-    """Seconds per residual + Jacobian evaluation at R = 15, Q = 256: gearhbm and NumPy/BLAS."""
+    """Seconds per residual + Jacobian evaluation at R = 15, Q = 256: gearhbm (now and with the
+    dense operators of before) and NumPy/BLAS; and the largest relative difference to NumPy."""
     p = ModelParams(stiffness=[[1.0]], damping=[[0.1]], force=[0.1], backlash=[1.0],
                     mesh_stiffness=[[[0.2, 0.0]]])
     hb = HarmonicBalance(gearhbm.GearTrainModel(p, smoothing=0.0), harmonics=R, time_points=256)
@@ -146,8 +167,12 @@ def per_iterate(repeat: int = 2000):
     dP = np.zeros(P.size)
     dP[0] = 1.0
     npi = NumpyIterate(hb)
+    old = DenseOperatorIterate(hb)
     r0, J0 = hb.jacobian(x, P, dP)[:2]
     r1, J1 = npi(x, P)
+    r2, J2 = old(x, P, dP)[:2]
+    if not (np.array_equal(r0, r2) and np.array_equal(J0, J2)):
+        raise AssertionError("sparse and dense operators disagree (they must give the same doubles)")
     agree = max(np.abs(r1 - r0).max() / np.abs(r0).max(), np.abs(J1 - J0).max() / np.abs(J0).max())
 
     def best(fn):
@@ -158,9 +183,12 @@ def per_iterate(repeat: int = 2000):
                 fn(x, P)
             out = min(out, (time.perf_counter() - t0) / repeat)
         return out
-    t_ours = best(lambda x, P: hb.jacobian(x, P, dP))
-    t_np = best(npi)
-    return t_ours, t_np, agree
+    t_ours, t_old, t_np = np.inf, np.inf, np.inf
+    for _ in range(2):      # interleaved, so a change of load hits all three
+        t_ours = min(t_ours, best(lambda x, P: hb.jacobian(x, P, dP)))
+        t_old = min(t_old, best(lambda x, P: old(x, P, dP)))
+        t_np = min(t_np, best(npi))
+    return t_ours, t_old, t_np, agree
 
 
 def find_other_python(given: str | None) -> str | None:
@@ -176,10 +204,13 @@ def main() -> None:
     ap.add_argument("--other-python", default=None, help="interpreter that can import mousai")
     ap.add_argument("--iterate", action="store_true", help="only the per-iterate comparison with NumPy")
     a = ap.parse_args()
-    t_ours, t_np, agree = per_iterate()
-    print(f"per Newton iterate (residual + Jacobian, R = {R}, Q = 256): gearhbm {t_ours * 1e6:.0f} us, "
-          f"NumPy/BLAS baseline {t_np * 1e6:.0f} us (gearhbm / NumPy = {t_ours / t_np:.2f}; "
-          f"same numbers to {agree:.1e} relative)")
+    load = os.getloadavg()[0]
+    t_ours, t_old, t_np, agree = per_iterate()
+    print(f"per Newton iterate (residual + Jacobian, R = {R}, Q = 256; load {load:.2f}, "
+          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}): "
+          f"gearhbm {t_ours * 1e6:.0f} us (dense operators as before: {t_old * 1e6:.0f} us, "
+          f"{t_old / t_ours:.2f}x), NumPy/BLAS baseline {t_np * 1e6:.0f} us "
+          f"(gearhbm / NumPy = {t_ours / t_np:.2f}; same numbers to {agree:.1e} relative)")
     if a.iterate:
         return
     br, t = ours(True)

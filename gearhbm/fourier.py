@@ -145,6 +145,25 @@ def product_operator(R: int) -> np.ndarray:
     return T.reshape(nc * nc, nw)
 
 
+def product_operator_triplets(R: int, order: str = "C"):
+    """The nonzeros of :func:`product_operator` as (rows, cols, values, shape).
+
+    T is ~97 % zeros at R = 15 (1,831 of 58,621 entries): a sparse product sums the same
+    nonzero terms in the same order as the dense one, so it gives the same doubles.
+    order="C" numbers the rows by the row-major vec of A diag(w) E (as product_operator does);
+    order="F" by its column-major vec, so that a column-major reshape of T w is the block itself.
+    Entries are listed row by row of the returned numbering.
+    """
+    if order not in ("C", "F"):
+        raise ValueError(f"order must be 'C' or 'F', not {order!r}")
+    nc = 2 * R + 1
+    T = product_operator(R)
+    if order == "F":      # row a*nc + b of T holds block entry (a, b); put it at b*nc + a
+        T = T.reshape(nc, nc, -1).transpose(1, 0, 2).reshape(nc * nc, -1)
+    rows, cols = np.nonzero(T)
+    return rows, cols, T[rows, cols], T.shape
+
+
 def shift_matrix(R: int, h: float) -> np.ndarray:
     """S (2R+1 x 2R+1) with S @ coefficients of x(tau) = coefficients of x(tau + h); exact."""
     S = np.zeros((2 * R + 1, 2 * R + 1))

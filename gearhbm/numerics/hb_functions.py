@@ -53,6 +53,33 @@ class BufferedCall:
 
     def __call__(self, *args):
         for a, v in zip(self._args, args):
-            a[:] = np.ravel(v)
+            a[:] = v if type(v) is np.ndarray and v.ndim == 1 else np.ravel(v)
         self._eval()
         return [r.copy() for r in self._res]
+
+
+def triplet_matrix(rows, cols, values, shape) -> ca.DM:
+    """A CasADi constant holding only the listed entries (no duplicates).
+
+    ``ca.DM(sparsity, values)`` takes the values in compressed-column order, so they are sorted
+    by column, then row, whatever order the triplets come in.
+    """
+    rows, cols = np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64)
+    sp = ca.Sparsity.triplet(int(shape[0]), int(shape[1]), rows.tolist(), cols.tolist())
+    if sp.nnz() != len(rows):
+        raise ValueError("triplet_matrix: duplicate entries")
+    order = np.lexsort((rows, cols))
+    return ca.DM(sp, np.asarray(values, dtype=float)[order].tolist())
+
+
+def constant_matrix(M, sparse: bool = True) -> ca.DM:
+    """M as a CasADi constant: only its nonzeros (sparse) or every entry (dense).
+
+    CasADi's interpreter multiplies by every stored entry, so a constant with many exact zeros
+    is cheaper sparse; the sums are the same nonzero terms in the same order (same doubles).
+    """
+    M = np.atleast_2d(np.asarray(M, dtype=float))
+    if not sparse:
+        return ca.DM(M)
+    rows, cols = np.nonzero(M)
+    return triplet_matrix(rows, cols, M[rows, cols], M.shape)

@@ -28,7 +28,8 @@ from gearhbm.errors import ArgumentError, ConvergenceError
 from gearhbm.model.clearance import dead_zone
 from gearhbm.model.equations import GearTrainModel
 from gearhbm.numerics.crossing import dead_zone_gaps
-from gearhbm.numerics.hb_functions import BufferedCall, EvaluationStats, HBFunctions
+from gearhbm.numerics.hb_functions import (BufferedCall, EvaluationStats, HBFunctions, constant_matrix,
+                                          triplet_matrix)
 from gearhbm.results.records import contact_regime, paper_rms
 from gearhbm.results.status import Status, check_on_failure
 
@@ -130,7 +131,7 @@ class HarmonicBalance:
         self.n = self.n_mesh * self.nc
         self._key = (sh, self.R, self.Q, self.m, self.aft)
         if self._key not in FUNCTION_CACHE:
-            FUNCTION_CACHE[self._key] = self._build()
+            FUNCTION_CACHE[self._key] = self.build_functions()
         self.functions: HBFunctions = FUNCTION_CACHE[self._key]
         self._E = fourier.synthesis_matrix(self.R, self.Q)
         m = model.layout.size
@@ -147,13 +148,21 @@ class HarmonicBalance:
     def fundamental(self, Lambda):
         return Lambda / (self.q * self.m)
 
-    def _build(self):
-        """Residual and Jacobian as CasADi Functions of (x, P).
+    def build_functions(self, sparse_operators: bool = True) -> HBFunctions:
+        """Residual and Jacobian as CasADi Functions of (x, P), built anew (not cached).
 
         Written with whole-matrix MX operations (one synthesis, one analysis product for both
         meshes) because a scalar SX graph of the same products has ~1e5 instructions at Q = 256 and
         evaluates several times slower.
+
+        Parameters
+        ----------
+        sparse_operators : bool
+            True (what ``functions`` holds): the constant operators with many exact zeros (the
+            product operator T, D, D^2) keep only their nonzeros. False: every entry, as before
+            issue 13; the same doubles at a higher cost, kept to measure and test against.
         """
+        sparse = bool(sparse_operators)
         layout, L, R, Q, nc = self.model.layout, self.n_mesh, self.R, self.Q, self.nc
         sh = self.model.shape
         idx = layout.index
@@ -180,10 +189,10 @@ class HarmonicBalance:
         if linear:
             p = ca.horzcat(*[p[:, l] for l in meshes]) if Lm else ca.MX(Q, 0)
             b = ca.vertcat(*[b[l] for l in meshes]) if Lm else ca.MX(0, 1)
-        B = ca.repmat(b.T, Q, 1)
+        B = self._backlash_samples(b, Lm) if sparse else ca.repmat(b.T, Q, 1)
         g = dead_zone(p, B, eps)
         # AD of the pointwise clearance gives g'(p) (a subgradient at eps = 0).
-        ps, Bs = ca.MX.sym("p", Q, Lm), ca.MX.sym("B", Q, Lm)
+        ps, Bs = ca.MX.sym("p", Q, Lm), ca.MX.sym("B", *B.shape)
         es = ca.MX.sym("e") if sh.smooth else None
         gs = dead_zone(ps, Bs, es)
         slope_f = ca.Function("slope", [ps, Bs] + ([es] if sh.smooth else []),
@@ -201,6 +210,8 @@ class HarmonicBalance:
             G = ca.horzcat(*[G[:, col[l]] if l in col else X[:, l] for l in range(L)])
         k = fourier.harmonic_orders(R)
         scale = 1 / (1 + (ca.DM(k) * w0) ** 2)
+        # The residual keeps dense D and D^2: its AD Jacobian (design NLPs, CasADi correctors)
+        # then has the same sparsity, hence the same linear-solver pivots, as before.
         DX = ca.mtimes(ca.DM(D), X)
         D2X = ca.mtimes(ca.DM(D @ D), X)
         U = w0**2 * D2X + w0 * ca.mtimes(DX, C.T) + ca.mtimes(G, W.T) - F       # unscaled
@@ -213,18 +224,23 @@ class HarmonicBalance:
         # Exact Jacobian by the chain rule through the constant maps E and A:
         # d(A[kappa g(E x_j)])/dx_j = A diag(kappa_j g'_j) E.
         # A diag(w) E is assembled from the 4R+1 discrete Fourier coefficients of w (exact, see
-        # fourier.product_operator): ~4x cheaper than the Q-point triple product.
+        # fourier.product_operator): ~4x cheaper than the Q-point triple product. T's rows follow
+        # the column-major vec of the block, so a reshape of T wc is the block (no transpose).
         A2 = ca.DM(fourier.analysis_matrix(2 * R, Q))
-        T = ca.DM(fourier.product_operator(R))
+        T = triplet_matrix(*fourier.product_operator_triplets(R, order="F")) if sparse else \
+            ca.DM(fourier.product_operator(R))
 
         def products(w):         # [A diag(w[:, c]) E for each column c of w] (Q x C weights)
-            wc = ca.mtimes(A2, w)                                                    # 4R+1 x C
-            return [ca.reshape(ca.mtimes(T, wc[:, c]), nc, nc).T for c in range(w.shape[1])]
+            TW = ca.mtimes(T, ca.mtimes(A2, w))                                      # nc^2 x C
+            if not sparse:      # the graph before issue 13: row-major T, then a transpose
+                return [ca.reshape(TW[:, c], nc, nc).T for c in range(w.shape[1])]
+            return [ca.reshape(TW[:, c], nc, nc) for c in range(w.shape[1])]
         if self.aft == "resolved":
             # g_hat_q depends on p_q-1, p_q and p_q+1; a neighbour's sample is E shifted by one
             # step, E S(+-h) with the exact shift matrix S, so each term is a product operator.
             h = 2 * np.pi / Q
-            Sp, Sm = ca.DM(fourier.shift_matrix(R, h)), ca.DM(fourier.shift_matrix(R, -h))
+            Sp = constant_matrix(fourier.shift_matrix(R, h), sparse)
+            Sm = constant_matrix(fourier.shift_matrix(R, -h), sparse)
             ops = products(ca.horzcat(kap * (slope + da0 + db1[prv, :]), kap * da1, kap * db0[prv, :]))
             blocks = [ops[j] + ca.mtimes(ops[Lm + j], Sp) + ca.mtimes(ops[2 * Lm + j], Sm)
                       for j in range(Lm)]
@@ -232,10 +248,14 @@ class HarmonicBalance:
             blocks = products(kap * slope)
         if linear:      # a shaft column's block of A diag(kappa g') E is the identity
             blocks = [blocks[col[l]] if l in col else ca.DM.eye(nc) for l in range(L)]
-        M = ca.horzcat(*blocks)
-        Jx = (ca.kron(ca.DM.eye(L), w0**2 * ca.DM(D @ D)) + ca.kron(C, w0 * ca.DM(D))
-              + ca.kron(W, ca.DM.ones(nc, nc)) * ca.repmat(M, L, 1))
-        Jx = Jx * ca.repmat(ca.repmat(scale, L, 1), 1, self.n)
+        # Block (i, j) of Jx: delta_ij w0^2 D^2 + C_ij w0 D + W_ij A diag(kappa_j g'_j) E, rows scaled.
+        Dc, D2c = constant_matrix(D, sparse), constant_matrix(D @ D, sparse)
+        lin = ca.kron(ca.DM.eye(L), w0**2 * D2c) + ca.kron(C, w0 * Dc)
+        if sparse:
+            Jx = lin + ca.blockcat([[W[i, j] * blocks[j] for j in range(L)] for i in range(L)])
+        else:
+            Jx = lin + ca.kron(W, ca.DM.ones(nc, nc)) * ca.repmat(ca.horzcat(*blocks), L, 1)
+        Jx = ca.densify(Jx * ca.repmat(ca.repmat(scale, L, 1), 1, self.n))
         dP = ca.MX.sym("dP", layout.size)
         f_res = ca.Function("hb_residual", [x, P], [res], ["x", "P"], ["r"])
         f_jac = ca.Function("hb_jacobian", [x, P, dP], [res, Jx, ca.jtimes(res, P, dP)],
@@ -244,6 +264,16 @@ class HarmonicBalance:
         f_jac_lam = ca.Function("hb_jacobian_Lambda", [x, P], [res, Jx, dres_dlam],
                                 ["x", "P"], ["r", "J", "dr_dLambda"])
         return HBFunctions(f_res, f_jac, f_jac_p, f_jac_lam, (x, P, res))
+
+    def _backlash_samples(self, b, Lm):
+        """The half backlashes b (Lm x 1) as the Q x Lm matrix the dead zone compares p with.
+
+        One mesh: b itself (CasADi broadcasts a scalar). More: ones(Q, 1) b^T, whose entries
+        are exactly b (0 + 1 * b); repmat would concatenate Q rows, ~10x slower per call.
+        """
+        if Lm == 1:
+            return b
+        return ca.mtimes(ca.DM.ones(self.Q, 1), b.T) if Lm else ca.MX(self.Q, 0)
 
     def _mesh_stiffness(self, P, mesh, tau):
         """kappa_mesh at the sample angles tau of the fundamental, as a Q x 1 expression.
@@ -291,7 +321,9 @@ class HarmonicBalance:
 
     def along_lambda(self, dP) -> bool:
         """True when the parameter direction dP is Lambda itself (closed-form d r / d Lambda)."""
-        return bool(dP[0] == 1.0 and np.array_equal(dP, self._e_lambda))
+        # Same answer as np.array_equal(dP, e_Lambda), in a third of its time (called per iterate).
+        dP = np.asarray(dP)
+        return bool(dP.shape == self._e_lambda.shape and dP[0] == 1.0 and not dP[1:].any())
 
     def jacobian(self, x, P, dP=None):
         """Residual, d r/d x (exact) and, if dP is given, the directional derivative (d r/d P) dP."""

@@ -1,0 +1,116 @@
+"""Sparse AFT operators (issue 13 item 3): the same doubles as the dense ones, bit for bit.
+
+A sparse product sums the same nonzero terms in the same order as the dense one (only exact
+zero terms are skipped), so every residual and Jacobian value must be identical, not close.
+"""
+import casadi as ca
+import numpy as np
+import pytest
+
+import gearhbm
+from gearhbm import fourier
+from gearhbm.model.params import ModelParams
+from gearhbm.numerics.hb_functions import constant_matrix, triplet_matrix
+from gearhbm.numerics.hbm import HarmonicBalance
+
+
+@pytest.mark.parametrize("R", [1, 2, 3, 5, 8, 15])
+def test_product_operator_triplets_are_the_dense_operator(R):
+    T = fourier.product_operator(R)
+    nc = 2 * R + 1
+    rows, cols, vals, shape = fourier.product_operator_triplets(R)
+    assert shape == T.shape and np.all(vals != 0)
+    S = np.zeros(shape)
+    S[rows, cols] = vals
+    assert np.array_equal(S, T)
+    assert np.array_equal(np.asarray(triplet_matrix(rows, cols, vals, shape)), T)
+    # column-major numbering: row b*nc + a holds entry (a, b) of A diag(w) E
+    TF = np.asarray(triplet_matrix(*fourier.product_operator_triplets(R, order="F")))
+    w = np.random.default_rng(R).standard_normal(4 * R + 1)
+    assert np.array_equal((TF @ w).reshape(nc, nc, order="F"), (T @ w).reshape(nc, nc))
+    assert len(vals) < 0.2 * T.size or R < 3
+
+
+def test_triplet_matrix_takes_any_triplet_order():
+    M = np.array([[0.0, 2.0, 0.0], [1.0, 0.0, 3.0]])
+    rows, cols = np.nonzero(M)            # row-major, not the compressed-column order
+    assert np.array_equal(np.asarray(triplet_matrix(rows, cols, M[rows, cols], M.shape)), M)
+    perm = [2, 0, 1]
+    assert np.array_equal(np.asarray(triplet_matrix(rows[perm], cols[perm], M[rows, cols][perm], M.shape)), M)
+    with pytest.raises(ValueError):
+        triplet_matrix([0, 0], [1, 1], [1.0, 2.0], (2, 2))
+    D = fourier.derivative_matrix(4)
+    for sparse in (True, False):
+        assert np.array_equal(np.asarray(constant_matrix(D, sparse)), D)
+    assert constant_matrix(D).nnz() == 8 and constant_matrix(D, False).nnz() == D.size
+
+
+def _shaft_params():
+    W3 = [[2.0, -0.5, 0.3], [-0.5, 1.5, -0.2], [0.3, -0.2, 1.0]]
+    C3 = [[0.1, 0.0, 0.01], [0.0, 0.08, 0.0], [0.01, 0.0, 0.05]]
+    return ModelParams(stiffness=W3, damping=C3, force=[0.02, 0.06, 0.03], backlash=[1, 1, 0],
+                       mesh_stiffness=[[[0.2, 0]], [[0.2, 0]], [[0, 0]]], mesh_ratios=[1, "3/2", 1],
+                       mesh_phases=[0, 0.4, 0], elements=["mesh", "mesh", "shaft"])
+
+
+def _cases():
+    pair = ModelParams(stiffness=[[1.0]], damping=[[0.1]], force=[0.1], backlash=[1.0],
+                       mesh_stiffness=[[[0.2, 0.0]]])
+    paper = gearhbm.load_parameter_set("al-shyyab-kahraman-2005")
+    ratio = paper.replace(mesh_ratio="3/2", force_harmonics=[[[0.01, 0.02]], [[0.0, 0.03]]])
+    return {
+        "single pair R=15": lambda: HarmonicBalance(gearhbm.GearTrainModel(pair), 15, 256),
+        "two meshes": lambda: HarmonicBalance(gearhbm.GearTrainModel(paper), 3, 128),
+        "resolved": lambda: HarmonicBalance(gearhbm.GearTrainModel(paper), 3, 64, aft="resolved"),
+        "ratio, smooth": lambda: HarmonicBalance(gearhbm.GearTrainModel(ratio, smoothing=1e-2), 6, 64),
+        "period two": lambda: HarmonicBalance(gearhbm.GearTrainModel(paper), 4, 64, period_multiple=2),
+        "shaft": lambda: HarmonicBalance(gearhbm.GearTrainModel(_shaft_params()), 4, 64),
+        "shaft, resolved": lambda: HarmonicBalance(gearhbm.GearTrainModel(_shaft_params()), 4, 64,
+                                                   aft="resolved"),
+    }
+
+
+@pytest.mark.parametrize("case", list(_cases()))
+def test_hb_functions_bit_identical_to_dense_operators(case):
+    hb = _cases()[case]()
+    new, old = hb.functions, hb.build_functions(sparse_operators=False)
+    rng = np.random.default_rng(3)
+    P = np.asarray(hb.model.P(0.83), dtype=float).ravel()
+    dP = rng.standard_normal(P.size)
+    for _ in range(3):
+        x = hb.initial_guess(P) + 0.5 * rng.standard_normal(hb.n)     # crosses the clearances
+        for name, args in [("residual", (x, P)), ("jacobian_lambda", (x, P)), ("jacobian", (x, P, dP))]:
+            a, b = getattr(new, name)(*args), getattr(old, name)(*args)
+            for u, v in zip(a if isinstance(a, tuple) else (a,), b if isinstance(b, tuple) else (b,)):
+                assert u.sparsity() == v.sparsity(), name
+                assert np.array_equal(np.asarray(u), np.asarray(v)), name
+        # through the public wrappers (buffered calls) too
+        r, J, jl = hb.jacobian(x, P, np.eye(P.size)[0])
+        r0, J0, jl0 = (np.asarray(v) for v in old.jacobian_lambda(x, P))
+        assert np.array_equal(r, r0.ravel()) and np.array_equal(J, J0) and np.array_equal(jl, jl0.ravel())
+
+
+@pytest.mark.parametrize("case", ["two meshes", "shaft", "ratio, smooth"])
+def test_ad_jacobian_of_residual_unchanged(case):
+    """Design NLPs and the CasADi correctors differentiate ``symbolic``: the AD Jacobian keeps its
+    sparsity (hence the linear solvers' pivots) and its values; d r/d P too, except the backlash
+    columns with several meshes (last bit: B = ones(Q, 1) b^T sums its adjoint in another order)."""
+    hb = _cases()[case]()
+    rng = np.random.default_rng(5)
+    P = np.asarray(hb.model.P(0.83), dtype=float).ravel()
+    x = hb.initial_guess(P) + 0.5 * rng.standard_normal(hb.n)
+    mu = rng.standard_normal(hb.n)
+    out = []
+    for f in (hb.functions, hb.build_functions(sparse_operators=False)):
+        xs, Ps, res = f.symbolic
+        J = ca.jacobian(res, xs)
+        H = ca.jacobian(ca.mtimes(J.T, ca.MX(ca.DM(mu))), xs)
+        JP = ca.jacobian(res, Ps)
+        g = ca.Function("g", [xs, Ps], [J, H, JP])
+        out.append([J.sparsity(), H.sparsity()] + [np.asarray(v) for v in g(x, P)])
+    (sJ, sH, J, H, JP), (sJ0, sH0, J0, H0, JP0) = out
+    assert sJ == sJ0 and sH == sH0
+    assert np.array_equal(J, J0) and np.array_equal(H, H0)
+    keep = [i for name, i in hb.model.layout.index.items() if not name.startswith("b")]
+    assert np.array_equal(JP[:, keep], JP0[:, keep])
+    np.testing.assert_allclose(JP, JP0, rtol=0, atol=1e-15)
