@@ -210,17 +210,22 @@ class HarmonicBalance:
             G = ca.horzcat(*[G[:, col[l]] if l in col else X[:, l] for l in range(L)])
         k = fourier.harmonic_orders(R)
         scale = 1 / (1 + (ca.DM(k) * w0) ** 2)
-        # The residual keeps dense D and D^2: its AD Jacobian (design NLPs, CasADi correctors)
-        # then has the same sparsity, hence the same linear-solver pivots, as before.
-        DX = ca.mtimes(ca.DM(D), X)
-        D2X = ca.mtimes(ca.DM(D @ D), X)
-        U = w0**2 * D2X + w0 * ca.mtimes(DX, C.T) + ca.mtimes(G, W.T) - F       # unscaled
-        res = ca.vec(U * ca.repmat(scale, 1, L))
-        # d res / d Lambda in closed form: in tau = w0 t the excitation does not depend on Lambda,
-        # only the derivative terms and the row scaling do (cheaper than forward AD of the AFT).
         dscale = -2 * (ca.DM(k) ** 2) * w0 * scale**2
-        dres_dw0 = (2 * w0 * D2X + ca.mtimes(DX, C.T)) * ca.repmat(scale, 1, L) + U * ca.repmat(dscale, 1, L)
-        dres_dlam = ca.vec(dres_dw0) / (self.q * self.m)
+
+        def residual_terms(Dm, D2m):   # (res, d res / d Lambda) with these constants for D, D^2
+            # Densified products keep the pattern, hence the association of the scalar products
+            # below, of the dense D (row 0 of D is empty).
+            DX, D2X = ca.densify(ca.mtimes(Dm, X)), ca.densify(ca.mtimes(D2m, X))
+            U = w0**2 * D2X + w0 * ca.mtimes(DX, C.T) + ca.mtimes(G, W.T) - F   # unscaled
+            # d res / d Lambda in closed form: in tau = w0 t the excitation does not depend on
+            # Lambda, only the derivative terms and the row scaling do (cheaper than forward AD).
+            dres_dw0 = (2 * w0 * D2X + ca.mtimes(DX, C.T)) * ca.repmat(scale, 1, L) + U * ca.repmat(dscale, 1, L)
+            return ca.vec(U * ca.repmat(scale, 1, L)), ca.vec(dres_dw0) / (self.q * self.m)
+        Dc, D2c = constant_matrix(D, sparse), constant_matrix(D @ D, sparse)
+        # The symbolic residual keeps dense D and D^2: its AD Jacobian (design NLPs, CasADi
+        # correctors) then has the same sparsity, hence the same linear-solver pivots, as before.
+        res, _ = residual_terms(ca.DM(D), ca.DM(D @ D))
+        res_fast, dres_dlam = residual_terms(Dc, D2c)        # the same doubles, for evaluation
         # Exact Jacobian by the chain rule through the constant maps E and A:
         # d(A[kappa g(E x_j)])/dx_j = A diag(kappa_j g'_j) E.
         # A diag(w) E is assembled from the 4R+1 discrete Fourier coefficients of w (exact, see
@@ -249,7 +254,6 @@ class HarmonicBalance:
         if linear:      # a shaft column's block of A diag(kappa g') E is the identity
             blocks = [blocks[col[l]] if l in col else ca.DM.eye(nc) for l in range(L)]
         # Block (i, j) of Jx: delta_ij w0^2 D^2 + C_ij w0 D + W_ij A diag(kappa_j g'_j) E, rows scaled.
-        Dc, D2c = constant_matrix(D, sparse), constant_matrix(D @ D, sparse)
         lin = ca.kron(ca.DM.eye(L), w0**2 * D2c) + ca.kron(C, w0 * Dc)
         if sparse:
             Jx = lin + ca.blockcat([[W[i, j] * blocks[j] for j in range(L)] for i in range(L)])
@@ -257,11 +261,11 @@ class HarmonicBalance:
             Jx = lin + ca.kron(W, ca.DM.ones(nc, nc)) * ca.repmat(ca.horzcat(*blocks), L, 1)
         Jx = ca.densify(Jx * ca.repmat(ca.repmat(scale, L, 1), 1, self.n))
         dP = ca.MX.sym("dP", layout.size)
-        f_res = ca.Function("hb_residual", [x, P], [res], ["x", "P"], ["r"])
+        f_res = ca.Function("hb_residual", [x, P], [res_fast], ["x", "P"], ["r"])
         f_jac = ca.Function("hb_jacobian", [x, P, dP], [res, Jx, ca.jtimes(res, P, dP)],
                             ["x", "P", "dP"], ["r", "J", "JP_dP"])
         f_jac_p = ca.Function("hb_jacobian_P", [x, P], [ca.jacobian(res, P)], ["x", "P"], ["JP"])
-        f_jac_lam = ca.Function("hb_jacobian_Lambda", [x, P], [res, Jx, dres_dlam],
+        f_jac_lam = ca.Function("hb_jacobian_Lambda", [x, P], [res_fast, Jx, dres_dlam],
                                 ["x", "P"], ["r", "J", "dr_dLambda"])
         return HBFunctions(f_res, f_jac, f_jac_p, f_jac_lam, (x, P, res))
 
