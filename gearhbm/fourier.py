@@ -146,13 +146,25 @@ def product_operator(R: int) -> np.ndarray:
 
 
 def product_operator_triplets(R: int, order: str = "C"):
-    """The nonzeros of :func:`product_operator` as (rows, cols, values, shape).
+    """The nonzeros of :func:`product_operator`, for a sparse constant.
 
     T is ~97 % zeros at R = 15 (1,831 of 58,621 entries): a sparse product sums the same
     nonzero terms in the same order as the dense one, so it gives the same doubles.
-    order="C" numbers the rows by the row-major vec of A diag(w) E (as product_operator does);
-    order="F" by its column-major vec, so that a column-major reshape of T w is the block itself.
-    Entries are listed row by row of the returned numbering.
+
+    Parameters
+    ----------
+    R : int
+        Number of harmonics.
+    order : {"C", "F"}
+        "C" numbers the rows by the row-major vec of A diag(w) E (as :func:`product_operator`
+        does); "F" by its column-major vec, so that a column-major reshape of T w is the block.
+
+    Returns
+    -------
+    rows, cols, values : numpy.ndarray
+        The nonzero entries, listed row by row of the chosen numbering.
+    shape : tuple
+        (nc * nc, 4R + 1), nc = 2R + 1.
     """
     if order not in ("C", "F"):
         raise ValueError(f"order must be 'C' or 'F', not {order!r}")
