@@ -8,8 +8,11 @@
 * ``single-pair``: mesh 1 of that train alone (gears 1 and 2).
 * ``three-stage-reducer``: four shafts, three spur stages of 3:1 (Z = 24/72 each, modules 3, 4,
   5 mm, 20 deg), steel disc gears of face widths 30, 40, 50 mm, mesh stiffnesses 3, 4, 5e8 N/m,
-  contact ratios 1.65, 1.6, 1.55, zeta = 0.05, half backlash 30, 40, 50 um, b_c = 40 um,
-  100 N m input. Mesh ratios 1, 1/3, 1/9 (27:1 overall).
+  contact ratios 1.65, 1.6, 1.55, half backlash 30, 40, 50 um, b_c = 40 um, 100 N m input.
+  Mesh damping c = 2 zeta sqrt(k m) with zeta = 0.07 and m the equivalent mass of the two whole
+  shafts a mesh joins (:func:`body_mesh_damping`; a ``damping_ratio`` of the isolated pair left
+  meshes 2 and 3 at an effective 0.019, parametrically unstable over most of the range).
+  Mesh ratios 1, 1/3, 1/9 (27:1 overall).
 * ``three-stage-reducer-flexible``: the same with its second shaft torsionally flexible between
   its two gears (a 40 mm steel shaft, 100 mm long: 2.0e5 N m/rad, 1 N m s/rad).
 * ``pinion-two-gears``: a 24-tooth pinion (module 3 mm) driving gears of 72 and 48 teeth on
@@ -66,9 +69,28 @@ def _stage_gears():
     return tuple(out)
 
 
+def body_mesh_damping(stiffness: float, zeta: float, *sides) -> float:
+    """Mesh damping c = 2 zeta sqrt(k m) [N s/m], m the equivalent mass of the two rigid bodies
+    the mesh joins: 1 / m = sum r^2 / J over its two sides, ``sides`` = (base radius, inertia of
+    the whole body) pairs. Unlike ``damping_ratio`` (the isolated pair), this is the damping ratio
+    of the mesh with the inertia of every gear on its shafts."""
+    mass = 1.0 / sum(r**2 / inertia for r, inertia in sides)
+    return round(2 * zeta * math.sqrt(stiffness * mass), 1)
+
+
+REDUCER_ZETA = 0.07
+
+
 def _reducer_meshes():
-    return tuple(Mesh((f"g{2 * s + 1}", f"g{2 * s + 2}"), k, b, contact_ratio=eps, damping_ratio=0.05)
-                 for s, (k, b, eps) in enumerate(((3e8, 30e-6, 1.65), (4e8, 40e-6, 1.6), (5e8, 50e-6, 1.55))))
+    gears = {g.name: g for g in _stage_gears()}
+    body = {"g1": ("g1",), "g2": ("g2", "g3"), "g3": ("g2", "g3"), "g4": ("g4", "g5"),
+            "g5": ("g4", "g5"), "g6": ("g6",)}
+    out = []
+    for s, (k, b, eps) in enumerate(((3e8, 30e-6, 1.65), (4e8, 40e-6, 1.6), (5e8, 50e-6, 1.55))):
+        pair = (f"g{2 * s + 1}", f"g{2 * s + 2}")
+        sides = [(gears[n].radius, sum(gears[m].inertia for m in body[n])) for n in pair]
+        out.append(Mesh(pair, k, b, contact_ratio=eps, damping=body_mesh_damping(k, REDUCER_ZETA, *sides)))
+    return tuple(out)
 
 
 def three_stage_reducer(**changes) -> GearTrain:
