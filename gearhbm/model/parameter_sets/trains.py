@@ -14,7 +14,9 @@
   meshes 2 and 3 at an effective 0.019, parametrically unstable over most of the range).
   Mesh ratios 1, 1/3, 1/9 (27:1 overall).
 * ``three-stage-reducer-flexible``: the same with its second shaft torsionally flexible between
-  its two gears (a 40 mm steel shaft, 100 mm long: 2.0e5 N m/rad, 1 N m s/rad).
+  its two gears (a 40 mm steel shaft, 100 mm long: 2.0e5 N m/rad, 1 N m s/rad). Its mesh damping
+  keeps zeta = 0.07 on the rigid bodies the meshes now join (g2 and g3 are two bodies), so
+  meshes 1 and 2 have less damping in N s/m than in the rigid reducer.
 * ``pinion-two-gears``: a 24-tooth pinion (module 3 mm) driving gears of 72 and 48 teeth on
   two output shafts, each taking half the power (two meshes on one gear, both at n = 1).
 """
@@ -81,10 +83,13 @@ def body_mesh_damping(stiffness: float, zeta: float, *sides) -> float:
 REDUCER_ZETA = 0.07
 
 
-def _reducer_meshes():
+RIGID_BODIES = {"g1": ("g1",), "g2": ("g2", "g3"), "g3": ("g2", "g3"), "g4": ("g4", "g5"),
+                "g5": ("g4", "g5"), "g6": ("g6",)}
+FLEXIBLE_BODIES = {**RIGID_BODIES, "g2": ("g2",), "g3": ("g3",)}
+
+
+def _reducer_meshes(body=RIGID_BODIES):
     gears = {g.name: g for g in _stage_gears()}
-    body = {"g1": ("g1",), "g2": ("g2", "g3"), "g3": ("g2", "g3"), "g4": ("g4", "g5"),
-            "g5": ("g4", "g5"), "g6": ("g6",)}
     out = []
     for s, (k, b, eps) in enumerate(((3e8, 30e-6, 1.65), (4e8, 40e-6, 1.6), (5e8, 50e-6, 1.55))):
         pair = (f"g{2 * s + 1}", f"g{2 * s + 2}")
@@ -111,6 +116,7 @@ def three_stage_reducer_flexible(**changes) -> GearTrain:
     values = dict(
         shafts=(Shaft("input", ("g1",)), Shaft("second", ("g2", "g3"), stiffness=2.0e5, damping=1.0),
                 Shaft("third", ("g4", "g5")), Shaft("output", ("g6",))),
+        meshes=_reducer_meshes(FLEXIBLE_BODIES),
         label="three-stage reducer, 27:1, flexible second shaft")
     values.update(changes)
     return three_stage_reducer(**values)
