@@ -42,8 +42,9 @@ def single_stage_hash(cfg, stage: str, stages: dict) -> str:
     if stage == "hbm":
         return cfg.section_hash("model", "hbm", "continuation", "stability")
     if stage in ("ni_up", "ni_down"):
-        return sha256_text(json.dumps({"direction": stage[3:], "sections": cfg.section_hash("model", "ni"),
-                                       "files": 2}))
+        # a multi-frequency study's sweeps also solve HB from each record: [hbm] counts there
+        sections = cfg.section_hash("model", "ni", "hbm") if cfg.hbm.multi_frequency else cfg.section_hash("model", "ni")
+        return sha256_text(json.dumps({"direction": stage[3:], "sections": sections, "files": 2}))
     if stage == "verify_ni":
         inputs = stage_inputs(stages, ("ni_up", "ni_down"), (".npz",))
         return sha256_text(json.dumps({"sections": cfg.section_hash("model", "verification"),
