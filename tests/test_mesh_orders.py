@@ -45,3 +45,13 @@ def test_a_basis_short_of_third_harmonics_is_accepted_with_a_warning():
     assert loads_study(study("1", 3)).basis_warnings() == []            # the paper's n = 1 at R = 3
     (w2,) = loads_study(study("2", 3)).basis_warnings()                 # Fig. 10's n = 2 at R = 3
     assert "mesh(es) 2" in w2 and "R >= 6" in w2
+
+
+def test_the_warning_reaches_stderr_and_the_manifest(tmp_path, capsys):
+    from gearhbm.study.runner import run_study
+    from study_snippets import write
+    text = study("2", 3).replace("start = 0.5\nstop = 1.5", "start = 0.5\nstop = 0.6") + "\n[stability]\nenabled = false\n"
+    d = write(tmp_path / "s", text + "\n[figures]\nenabled = false\n")
+    m = run_study(d, progress=False)
+    assert m["warnings"] and "mesh(es) 2" in m["warnings"][0]
+    assert "gearhbm: warning: hbm.harmonics = 3 holds fewer than three harmonics" in capsys.readouterr().err

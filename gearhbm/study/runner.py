@@ -11,6 +11,7 @@ before it and the manifest says what failed.
 """
 from __future__ import annotations
 
+import sys
 import time
 import traceback
 from pathlib import Path
@@ -147,6 +148,11 @@ def _run_locked(cfg, directory, stages_planned, only, force, progress, on_failur
             "config": {"study_toml_sha256": sha256_file(cfg.path), "normalized_sha256": cfg.config_hash(),
                        "normalized": cfg.to_dict()},
             "model": model_summary(cfg.params())}
+    warnings = cfg.basis_warnings() if cfg.kind != "bifurcation" else []
+    if warnings:                       # e.g. a mesh short of three harmonics: stderr and the manifest
+        data["warnings"] = warnings
+        for w in warnings:
+            print(f"gearhbm: warning: {w}", file=sys.stderr)
     writer = ManifestWriter(directory, data, stages, order=[s.name for s in known], previous=old)
     ctx = Context(cfg, directory, progress=progress, stages=stages,
                   values=values if values is not None else {}, memo={"force": force, "collect": values is not None})
