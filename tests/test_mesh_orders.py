@@ -43,6 +43,7 @@ def test_a_basis_short_of_third_harmonics_is_accepted_with_a_warning():
     assert "mesh(es) 1, 2" in warning and "R >= 111" in warning
     assert loads_study(study("[37, 23]", 111, 1024)).basis_warnings() == []
     assert loads_study(study("1", 3)).basis_warnings() == []            # the paper's n = 1 at R = 3
+    assert loads_study(study("1", 2, 64)).basis_warnings() == []        # R = 2 on the mesh frequency: a choice
     (w2,) = loads_study(study("2", 3)).basis_warnings()                 # Fig. 10's n = 2 at R = 3
     assert "mesh(es) 2" in w2 and "R >= 6" in w2
 

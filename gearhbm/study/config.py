@@ -228,11 +228,15 @@ class StudyConfig:
                               f"need R >= {3 * order}.{hint}")
 
     def basis_warnings(self, p: ModelParams | None = None) -> list[str]:
-        """Warnings about the HB basis: meshes whose third harmonic it does not hold."""
+        """Warnings about the HB basis: meshes above the fundamental whose third harmonic it does
+        not hold."""
         if self.hbm.multi_frequency:
             return []                  # its basis is on the mesh frequencies themselves
         p = self.params() if p is None else p
-        short = {l: o for l, o in p.mesh_orders(self.hbm.period_multiple).items() if 3 * o > self.hbm.harmonics}
+        # Meshes whose own frequency is not the fundamental (a mesh ratio or a common denominator:
+        # real tooth counts); a fundamental mesh with R < 3 is the user's plain choice of R.
+        short = {l: o for l, o in p.mesh_orders(self.hbm.period_multiple).items()
+                 if o > 1 and 3 * o > self.hbm.harmonics}
         if not short:
             return []
         need = 3 * max(short.values())

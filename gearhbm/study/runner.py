@@ -148,7 +148,7 @@ def _run_locked(cfg, directory, stages_planned, only, force, progress, on_failur
             "config": {"study_toml_sha256": sha256_file(cfg.path), "normalized_sha256": cfg.config_hash(),
                        "normalized": cfg.to_dict()},
             "model": model_summary(cfg.params())}
-    warnings = cfg.basis_warnings() if cfg.kind != "bifurcation" else []
+    warnings = cfg.basis_warnings() if hasattr(cfg, "basis_warnings") and cfg.kind != "bifurcation" else []
     if warnings:                       # e.g. a mesh short of three harmonics: stderr and the manifest
         data["warnings"] = warnings
         for w in warnings:
