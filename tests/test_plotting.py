@@ -75,12 +75,13 @@ def every_figure() -> dict:
                                   n_mesh=2, xlim=(0.2, 2.6), title="synthetic study", status="max_steps")
     figs["rms_rpm"] = plotting.study_figures(("rms",), branch=branch, special=special, sweeps=sweeps, n_mesh=2,
                                              xlim=(0.2, 2.6), title="a train with gear data",
-                                             rpm_per_lambda=1177.19)["rms"]
+                                             top_axis=("input speed [rpm]", 1177.19))["rms"]
     families = [{"label": label, "branch": branch_columns(shift=0.1 * k), "special": special_columns(),
                  "sweeps": sweeps if k == 0 else [], "status": "step_too_small" if k == 2 else "completed"}
                 for k, label in enumerate(["Gamma = 0", "Gamma = pi", LONG_LABEL])]
     figs.update({f"cases_{kind}": fig for kind, fig in plotting.case_figures(
-        ("rms", "mean", "harmonics"), families, n_mesh=2, xlim=(0.2, 2.6), title="synthetic cases").items()})
+        ("rms", "mean", "harmonics"), families, n_mesh=2, xlim=(0.2, 2.6), title="synthetic cases",
+        top_axis=("mesh frequency [Hz]", 1569.6)).items()})
     periods, points = bifurcation_tables()
     overlay = poincare_table([synthetic_branch(1, 0.4, 1.0), synthetic_branch(2, 0.5, 0.6)])
     figs["bifurcation"] = plotting.figure_bifurcation(periods, points, panels=[(0.4, 0.7), (0.7, 1.0)],

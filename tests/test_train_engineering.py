@@ -67,3 +67,17 @@ def test_branch_columns_of_a_continuation():
     assert len(cols["input_rpm"]) == len(br)
     assert np.all(cols["dynamic_factor1"] >= 1.0) and np.all(cols["dynamic_factor2"] >= 1.0)
     assert np.allclose(cols["f_mesh1_Hz"], br.param * p.meta["omega_c"] / (2 * np.pi), rtol=1e-14)
+
+
+def test_the_dimensional_axis_of_a_model():
+    """rpm for a topology (tooth counts), Hz for gear data without them, none for bare coefficients."""
+    import math
+    from gearhbm.model.parameter_sets import load_parameter_set, trains
+    from gearhbm.model.params import ModelParams
+    from gearhbm.results.engineering import dimensional_axis
+    topo = trains.paper_train().to_model()
+    assert dimensional_axis(topo) == ("input speed [rpm]", topo.meta["scales"]["input_rpm_per_lambda"])
+    preset = load_parameter_set("al-shyyab-kahraman-2005")
+    label, scale = dimensional_axis(preset)
+    assert label == "mesh frequency [Hz]" and scale == preset.meta["omega_c"] / (2 * math.pi)
+    assert dimensional_axis(ModelParams(stiffness=[[1.0]], damping=[[0.1]], force=[0.1], backlash=[1.0])) is None

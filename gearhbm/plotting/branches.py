@@ -17,7 +17,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from gearhbm.plotting.labels import axis_label
-from gearhbm.plotting.layout import current_axes, figure_bytes, finish_panels, new_figure
+from gearhbm.plotting.layout import add_top_axis, current_axes, figure_bytes, finish_panels, new_figure
 from gearhbm.plotting.styles import (
     ENDED_EARLY_STYLE, NI_COLOR, NI_STYLE, NOT_PERIOD1_COLOR, OTHER_SPECIAL_STYLE, SPECIAL_STYLE,
     STABLE_STYLE, UNKNOWN_STYLE, UNSTABLE_STYLE, ended_early)
@@ -189,21 +189,18 @@ def plot_response(ax, y: str, branch=None, special=None, sweeps=(), parameter: s
 def figure_panels(ys, branch=None, special=None, sweeps=(), parameter: str = "Lambda",
                   rms_harmonics: int = 3, xlim=None, ylim0: bool = True, title: str = "",
                   max_markers: int | None = 80, status: str | None = None,
-                  rpm_per_lambda: float | None = None) -> Figure:
+                  top_axis: tuple | None = None) -> Figure:
     """A figure with one panel (a), (b), ... per column in `ys`.
 
-    rpm_per_lambda : input speed per unit Lambda (a model from a gear-train topology); the top
-        panel then has a second axis in rpm above its Lambda axis.
+    top_axis : (label, units per unit Lambda) of a second x axis above the top panel, e.g. the
+        input speed in rpm of a gear-train topology (``results.engineering.dimensional_axis``).
     """
     fig, axes = new_figure(len(ys))
     for k, (ax, y) in enumerate(zip(axes, ys)):
         plot_response(ax, y, branch=branch, special=special, sweeps=sweeps, parameter=parameter,
                       rms_harmonics=rms_harmonics, labels=(k == 0), max_markers=max_markers, status=status)
-    if rpm_per_lambda and parameter in ("Lambda", "Omega"):
-        scale = float(rpm_per_lambda)
-        top = axes[0].secondary_xaxis("top", functions=(lambda lam: lam * scale, lambda rpm: rpm / scale))
-        top.set_xlabel("input speed [rpm]", fontsize=8)
-        top.tick_params(labelsize=7)
+    if parameter in ("Lambda", "Omega"):
+        add_top_axis(axes[0], top_axis)
     finish_panels(fig, axes, xlim, ylim0)
     if title:
         fig.suptitle(title, fontsize=9)
@@ -230,15 +227,15 @@ def figure_harmonics(branch=None, special=None, sweeps=(), mesh: int = 1, harmon
 def study_figures(kinds, branch=None, special=None, sweeps=(), n_mesh: int = 2, parameter: str = "Lambda",
                   rms_harmonics: int = 3, harmonics: int = 3, xlim=None, title: str = "",
                   max_markers: int | None = 80, status: str | None = None,
-                  rpm_per_lambda: float | None = None) -> dict:
+                  top_axis: tuple | None = None) -> dict:
     """The figures of a study, {figure id: Figure}; ids as in the [figures] section.
 
     status : how the branch's continuation ended (``results/branch.json`` "status"); a branch that
         stopped early ends in a cross on every panel
-    rpm_per_lambda : the model's input speed per unit Lambda (gear-train scales): an rpm axis on top
+    top_axis : (label, units per unit Lambda) of a dimensional axis above the top panels
     """
     kw = dict(parameter=parameter, rms_harmonics=rms_harmonics, xlim=xlim, title=title,
-              max_markers=max_markers, status=status, rpm_per_lambda=rpm_per_lambda)
+              max_markers=max_markers, status=status, top_axis=top_axis)
     out = {}
     if "rms" in kinds:
         out["rms"] = figure_rms(branch, special, sweeps, n_mesh, **kw)

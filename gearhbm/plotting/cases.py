@@ -7,7 +7,7 @@ from matplotlib.lines import Line2D
 
 from gearhbm.plotting.branches import plot_branch, plot_sweep
 from gearhbm.plotting.labels import axis_label
-from gearhbm.plotting.layout import current_axes, figure_legend, finish_panels, new_figure
+from gearhbm.plotting.layout import add_top_axis, current_axes, figure_legend, finish_panels, new_figure
 from gearhbm.plotting.styles import (
     CONTACT_STYLE, ENDED_EARLY_STYLE, NI_COLOR, NI_STYLE, NOT_PERIOD1_COLOR, STABLE_STYLE, UNSTABLE_STYLE,
     case_color, ended_early)
@@ -68,8 +68,10 @@ def case_legend_handles(families, contact_shown: set = frozenset()) -> list:
 
 def figure_cases(ys, families, parameter: str = "Lambda", rms_harmonics: int = 3, xlim=None,
                  ylim0: bool = True, title: str = "", max_markers: int | None = 80,
-                 contact: bool = True) -> Figure:
+                 contact: bool = True, top_axis: tuple | None = None) -> Figure:
     """Panels (a), (b), ... for the columns `ys`, one curve family per case.
+
+    top_axis : (label, units per unit Lambda) of a dimensional axis above the top panel.
 
     families : list of {"label", "branch", "special", "sweeps"} (branch.csv columns etc.), and
         optionally "status" (how the branch's continuation ended: a cross where it stopped early)
@@ -92,6 +94,8 @@ def figure_cases(ys, families, parameter: str = "Lambda", rms_harmonics: int = 3
                 plot_sweep(data, y, ax=ax, direction=direction, labels=False, max_markers=max_markers)
         ax.set_xlabel(axis_label(parameter, words=True))
         ax.set_ylabel(axis_label(y, words=True))
+    if parameter in ("Lambda", "Omega"):
+        add_top_axis(axes[0], top_axis)
     finish_panels(fig, axes, xlim, ylim0, legend=False)
     figure_legend(fig, case_legend_handles(families, shown if contact else set()))
     if title:
@@ -100,9 +104,11 @@ def figure_cases(ys, families, parameter: str = "Lambda", rms_harmonics: int = 3
 
 
 def case_figures(kinds, families, n_mesh: int = 2, parameter: str = "Lambda", rms_harmonics: int = 3,
-                 harmonics: int = 3, xlim=None, title: str = "", max_markers: int | None = 80) -> dict:
+                 harmonics: int = 3, xlim=None, title: str = "", max_markers: int | None = 80,
+                 top_axis: tuple | None = None) -> dict:
     """The figures of a multi-case study, {figure id: Figure}; ids as in the [figures] section."""
-    kw = dict(parameter=parameter, rms_harmonics=rms_harmonics, xlim=xlim, title=title, max_markers=max_markers)
+    kw = dict(parameter=parameter, rms_harmonics=rms_harmonics, xlim=xlim, title=title, max_markers=max_markers,
+              top_axis=top_axis)
     out = {}
     if "rms" in kinds:
         out["rms"] = figure_cases([f"p{i + 1}_rms" for i in range(n_mesh)], families, **kw)

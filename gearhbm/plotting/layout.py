@@ -94,3 +94,13 @@ def figure_bytes(fig: Figure, format: str = "png", dpi: int = 150) -> bytes:
     with matplotlib.rc_context({"svg.hashsalt": "gearhbm"}):
         fig.savefig(buf, format=format, dpi=dpi, metadata=meta)
     return buf.getvalue()
+
+
+def add_top_axis(ax, top_axis) -> None:
+    """A second x axis above `ax` in dimensional units: top_axis = (label, units per unit x)."""
+    if not top_axis:
+        return
+    label, scale = top_axis[0], float(top_axis[1])
+    top = ax.secondary_xaxis("top", functions=(lambda x: x * scale, lambda u: u / scale))
+    top.set_xlabel(label, fontsize=8)
+    top.tick_params(labelsize=7)

@@ -39,6 +39,21 @@ def has_scales(params) -> bool:
     return bool((params.meta or {}).get("scales"))
 
 
+def dimensional_axis(params):
+    """(label, units per unit Lambda) of the figures' second x axis, or None without gear data.
+
+    A model from a gear-train topology has tooth counts: the input speed in rpm. A model from
+    dimensional gear data without tooth counts (the paper's Table 1, ``[gears]``) has omega_c:
+    the mesh frequency in Hz, Lambda omega_c / (2 pi).
+    """
+    meta = params.meta or {}
+    if has_scales(params):
+        return "input speed [rpm]", float(scales(params)["input_rpm_per_lambda"])
+    if meta.get("omega_c"):
+        return "mesh frequency [Hz]", float(meta["omega_c"]) / (2 * np.pi)
+    return None
+
+
 def input_speed_rpm(Lambda, params):
     """Input shaft speed [rpm] at dimensionless mesh frequency Lambda."""
     return np.asarray(Lambda, dtype=float) * scales(params)["input_rpm_per_lambda"]

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from gearhbm.io import atomic_write_bytes, read_csv, write_rows_csv
-from gearhbm.results.engineering import has_scales
+from gearhbm.results.engineering import dimensional_axis, has_scales
 from gearhbm.results.summary import branch_summary, chart_cases, grid_of, read_case, stable_count, summary_columns
 from gearhbm.study.grid import axis_values, case_axes
 from gearhbm.study.manifest import OK
@@ -95,7 +95,8 @@ def draw_case_figures(cfg, directory: Path, stages: dict) -> list[str]:
     figs = plotting.case_figures(cfg.figures.kinds, families, n_mesh=cfg.params().n_mesh,
                                  parameter=cont.parameter, rms_harmonics=cfg.hbm.rms_harmonics,
                                  harmonics=cfg.hbm.harmonics, xlim=xlim, title=cfg.study.name,
-                                 max_markers=cfg.figures.ni_markers or None)
+                                 max_markers=cfg.figures.ni_markers or None,
+                                 top_axis=dimensional_axis(cfg.params()))
     outs = []
     for fid, fig in figs.items():
         rel = f"figures/{cfg.figures.file_name(fid)}"

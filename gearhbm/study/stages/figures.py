@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 
 from gearhbm.io import atomic_write_bytes, read_csv
+from gearhbm.results.engineering import dimensional_axis
 from gearhbm.study.bifurcation import draw_bifurcation_figure
 from gearhbm.study.cases import draw_case_figures, draw_maps, summary_rows
 from gearhbm.study.stages.base import FIGURES, RESULTS, Outcome, Stage, hash_of
@@ -58,7 +59,7 @@ def draw_single(ctx) -> Outcome:
                                   parameter=c.parameter if branch is not None else "Lambda",
                                   rms_harmonics=cfg.hbm.rms_harmonics, harmonics=cfg.hbm.harmonics,
                                   xlim=xlim, title=cfg.study.name, max_markers=f.ni_markers or None,
-                                  status=status, rpm_per_lambda=_rpm_per_lambda(cfg))
+                                  status=status, top_axis=dimensional_axis(cfg.params()))
     outputs = []
     for fid, fig in figs.items():
         rel = f"{FIGURES}/{f.file_name(fid)}"
@@ -67,12 +68,6 @@ def draw_single(ctx) -> Outcome:
     if cfg.subharmonics is not None and branch is not None:
         outputs += draw_period2(cfg, directory, inputs, branch, special, [sw for _, sw in sweeps])
     return Outcome({"figures": len(outputs)}, outputs)
-
-
-def _rpm_per_lambda(cfg) -> float | None:
-    """Input rpm per unit Lambda of a model from a gear-train topology (None: no dimensional data)."""
-    scales = (cfg.params().meta or {}).get("scales") or {}
-    return scales.get("input_rpm_per_lambda")
 
 
 def draw_period2(cfg, directory, inputs: dict, branch: dict, special: dict, sweeps: list) -> list:
