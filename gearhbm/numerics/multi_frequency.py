@@ -54,26 +54,17 @@ class TorusExcitation:
     def n_coordinates(self) -> int:
         return len(self.base_of)
 
-
-def _model_rates(params) -> tuple:
-    ratios = getattr(params, "mesh_ratios", None)
-    if ratios is not None:
-        return tuple(float(r) for r in ratios)
-    if params.n_mesh == 1:
-        return (1.0,)
-    return (1.0, float(params.mesh_ratio))
-
-
-def _model_phases(params) -> tuple:
-    phases = getattr(params, "mesh_phases", None)
-    if phases is not None:
-        return tuple(float(p) for p in phases)
-    return (0.0,) * params.n_mesh if params.n_mesh == 1 else (0.0, float(params.mesh_phase))
-
-
-def _model_linear(params) -> tuple:
-    kinds = getattr(params, "elements", None)
-    return tuple(k == "shaft" for k in kinds) if kinds is not None else (False,) * params.n_mesh
+    def stiffness_samples(self, angles) -> np.ndarray:
+        """kappa_l at base angles (N x d) as an N x L array: each mesh on its own base angle,
+        shifted by Gamma_l; 1 for a linear (shaft) element."""
+        K = np.ones((angles.shape[0], self.n_coordinates))
+        for l, j in enumerate(self.base_of):
+            if j is None:
+                continue
+            th = angles[:, j] + self.phases[l]
+            for h, (a, b) in enumerate(self.stiffness_harmonics[l], start=1):
+                K[:, l] += a * np.cos(h * th) + b * np.sin(h * th)
+        return K
 
 
 def torus_excitation(params, ratios=None) -> TorusExcitation:
@@ -83,12 +74,12 @@ def torus_excitation(params, ratios=None) -> TorusExcitation:
         ones, e.g. ``[1, 2 ** 0.5]`` for an irrational ratio.
     """
     L = params.n_mesh
-    rates_l = _model_rates(params) if ratios is None else tuple(float(r) for r in ratios)
+    rates_l = tuple(float(r) for r in (params.mesh_ratios if ratios is None else ratios))
     if len(rates_l) != L or not all(np.isfinite(r) and r > 0 for r in rates_l):
         raise ArgumentError("ratios", ratios, f"{L} positive numbers (one per coordinate)")
     if abs(rates_l[0] - 1.0) > SAME_RATE:
         raise ArgumentError("ratios", ratios, "n_1 = 1 (mesh 1 defines Lambda)")
-    linear = _model_linear(params)
+    linear = tuple(kind == "shaft" for kind in params.elements)
     rates, base_of = [1.0], []
     for r, lin in zip(rates_l, linear):
         if lin:
@@ -99,7 +90,7 @@ def torus_excitation(params, ratios=None) -> TorusExcitation:
             rates.append(r)
             hit = [len(rates) - 1]
         base_of.append(hit[0])
-    return TorusExcitation(tuple(rates), tuple(base_of), _model_phases(params),
+    return TorusExcitation(tuple(rates), tuple(base_of), tuple(float(g) for g in params.mesh_phases),
                            np.asarray(params.stiffness, float), np.asarray(params.damping, float),
                            np.asarray(params.force, float), np.asarray(params.backlash, float),
                            np.asarray(params.mesh_stiffness, float), np.asarray(params.force_harmonics, float))
@@ -207,18 +198,6 @@ class MultiFrequencyHB:
         self._functions = self._build()
 
     # --- construction ---------------------------------------------------------------------------
-    def _stiffness_samples(self, angles) -> np.ndarray:
-        """kappa_l on the grid (N x L): each mesh on its own base angle, shifted by Gamma_l."""
-        ex = self.excitation
-        K = np.ones((angles.shape[0], self.L))
-        for l, j in enumerate(ex.base_of):
-            if j is None:
-                continue
-            th = angles[:, j] + ex.phases[l]
-            for h, (a, b) in enumerate(ex.stiffness_harmonics[l], start=1):
-                K[:, l] += a * np.cos(h * th) + b * np.sin(h * th)
-        return K
-
     def force_coefficients(self) -> np.ndarray:
         """F (nc x L): mean force and its harmonics of Lambda (orders h e_1)."""
         ex, basis = self.excitation, self.basis
@@ -241,7 +220,7 @@ class MultiFrequencyHB:
         D_np = basis.derivative_matrix(ex.rates)
         D, D2 = ca.DM(D_np), ca.DM(D_np @ D_np)
         w = basis.coefficient_frequencies(ex.rates)
-        kap = ca.DM(self._stiffness_samples(basis.angles()))
+        kap = ca.DM(ex.stiffness_samples(basis.angles()))
         W, C, F = ca.DM(ex.W), ca.DM(ex.C), ca.DM(self.force_coefficients())
         linear = [j is None for j in ex.base_of]
         x = ca.MX.sym("x", self.n)

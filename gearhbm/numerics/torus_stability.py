@@ -80,14 +80,10 @@ def lyapunov_exponents(solution, excitation, cycles: int = DEFAULT_CYCLES, steps
     # z and the stiffness at every half step, in one synthesis product (RK4 needs the midpoints).
     t = np.arange(2 * n_total + 1) * (h / 2)
     z = solution.samples(t)                                                # L x len(t)
-    kg = np.ones_like(z)
+    kg = ex.stiffness_samples(np.outer(t, np.asarray(solution.rates) * solution.Lambda)).T
     for l, j in enumerate(ex.base_of):
-        if j is None:
-            continue
-        th = solution.rates[j] * solution.Lambda * t + ex.phases[l]
-        kap = 1.0 + sum(a * np.cos(hh * th) + b * np.sin(hh * th)
-                        for hh, (a, b) in enumerate(ex.stiffness_harmonics[l], start=1))
-        kg[l] = kap * dead_zone_slope_np(z[l], ex.b[l])
+        if j is not None:
+            kg[l] *= dead_zone_slope_np(z[l], ex.b[l])
     W, C = ex.W, ex.C
     # A(t) at every half step (n x 2L x 2L), then every RK4 one-step propagator at once: for a
     # linear system one RK4 step is a fixed matrix polynomial in A(t), A(t + h/2), A(t + h).

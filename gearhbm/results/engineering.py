@@ -66,20 +66,13 @@ def mesh_frequencies_hz(Lambda, params) -> np.ndarray:
 
 
 def coordinate_ratios(params) -> tuple:
-    """(n_l, Gamma_l) per coordinate, from the general fields or the two-mesh ones."""
-    L = params.n_mesh
-    ratios = getattr(params, "mesh_ratios", None)
-    phases = getattr(params, "mesh_phases", None)
-    if ratios is None:
-        ratios = (Fraction(1), params.mesh_ratio)[:L] if L == 2 else (Fraction(1),) * L
-        phases = (0.0, float(params.mesh_phase))[:L] if L == 2 else (0.0,) * L
-    return tuple(Fraction(r) for r in ratios), tuple(float(g) for g in phases)
+    """(n_l, Gamma_l) per coordinate."""
+    return tuple(Fraction(r) for r in params.mesh_ratios), tuple(float(g) for g in params.mesh_phases)
 
 
 def element_kinds(params) -> tuple:
     """"mesh" or "shaft" per coordinate."""
-    kinds = getattr(params, "elements", None)
-    return tuple(kinds) if kinds is not None else ("mesh",) * params.n_mesh
+    return tuple(params.elements)
 
 
 def stiffness_samples(params, Lambda: float, t) -> np.ndarray:

@@ -21,13 +21,13 @@ import numpy as np
 
 from gearhbm.errors import ArgumentError
 from gearhbm.io import atomic_write_bytes, npz_bytes, write_csv, write_json, write_rows_csv
-from gearhbm.numerics.multi_frequency import MultiFrequencyHB
+from gearhbm.numerics.multi_frequency import MultiFrequencyHB, torus_excitation
 from gearhbm.numerics.torus_continuation import trace
 from gearhbm.numerics.torus_sweep import TorusSweepOptions, sweep_torus
 from gearhbm.progress import Progress
 from gearhbm.results.status import Status
 from gearhbm.study.config import build_model
-from gearhbm.study.interrupts import INTERRUPTS
+from gearhbm.study.interrupts import INTERRUPTS, guarded
 from gearhbm.study.schema import in_section
 from gearhbm.study.stages.base import Outcome
 
@@ -38,20 +38,12 @@ def multi_frequency_hb(cfg) -> MultiFrequencyHB:
     """The MultiFrequencyHB the study's [hbm] section configures (checked at load)."""
     h = cfg.hbm
     params = build_model(cfg).params
-    d = len({round(float(r), 12) for r, k in zip(h.mesh_ratios or params.mesh_ratios, params.elements)
-             if k == "mesh"})
+    d = len(torus_excitation(params, h.mesh_ratios).rates)      # one base per distinct mesh frequency
     try:
         return MultiFrequencyHB(params, list(h.base_harmonics(d)), list(h.base_time_points(d)), h.truncation,
                                 ratios=h.mesh_ratios, smoothing=h.smoothing)
     except ArgumentError as err:
         raise in_section(err, "hbm", ("harmonics", "time_points", "truncation", "mesh_ratios")) from None
-
-
-def _checked(callback):
-    def cb(*args):
-        INTERRUPTS.check()
-        callback(*args)
-    return cb
 
 
 def run_branch(ctx) -> Outcome:
@@ -62,7 +54,7 @@ def run_branch(ctx) -> Outcome:
     try:
         branch = trace(hb, c.start, c.stop, ds=o.ds, ds_min=o.ds_min, ds_max=o.ds_max, max_steps=o.max_steps,
                        stability=cfg.stability.enabled,      # its own tol (a 2-norm: 1e-9)
-                       callback=_checked(lambda n, lam: bar.continuation_callback(lam, n)))
+                       callback=guarded(lambda n, lam: bar.continuation_callback(lam, n)))
     finally:
         bar.close()
     res = ctx.directory / sub
@@ -105,7 +97,7 @@ def run_sweep(ctx, direction: str) -> Outcome:
                              atol=float(n.get("atol", 1e-11)))
     bar = Progress(f"ni {direction}", "Lambda", total=len(lam), enabled=None if ctx.progress else False)
     try:
-        cols = sweep_torus(hb, lam, opts, callback=_checked(lambda i, x: bar.sweep_callback(i, len(lam), x)),
+        cols = sweep_torus(hb, lam, opts, callback=guarded(lambda i, x: bar.sweep_callback(i, len(lam), x)),
                            stability=cfg.stability.enabled)
     finally:
         bar.close()
