@@ -38,6 +38,7 @@ from gearhbm.design.objective import NlpOptions, Objective
 from gearhbm.design.records import EvalCounter, NlpResult, WarmStart
 from gearhbm.design.space import DesignSpace
 from gearhbm.errors import ConfigError, ConvergenceError
+from gearhbm.results.records import rms_bins
 
 _TINY = 1e-12          # inside sqrt(rms^2 + tiny): y stays differentiable at rest
 
@@ -66,12 +67,13 @@ class DesignProblem:
 
     # --- symbolic pieces ----------------------------------------------------------------------
     def _rms_sq(self, x):
-        """Paper rms^2 of every mesh (list of expressions) from HB coefficients."""
-        nc, nh = self.hb.nc, self.objective.rms_harmonics
-        step = self.hb.q * self.hb.m               # harmonic r of Lambda's fundamental
+        """rms^2 of every mesh (list of expressions) from HB coefficients, over the orders that
+        Branch.rms sums (the paper's for n_l = 1; mesh orders otherwise)."""
+        nc, hb = self.hb.nc, self.hb
+        bins = rms_bins(hb.model.params.rms_grid(), hb.n_mesh, self.objective.rms_harmonics, hb.m, hb.R)
         out = []
-        for i in range(self.hb.n_mesh):
-            idx = [i * nc + 2 * r * step - 1 for r in range(1, nh + 1) if r * step <= self.hb.R]
+        for i, orders in enumerate(bins):
+            idx = [i * nc + 2 * r - 1 for r in orders]
             idx += [j + 1 for j in idx]
             out.append(ca.sumsqr(x[idx]))
         return out

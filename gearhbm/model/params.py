@@ -308,6 +308,20 @@ class ModelParams:
         q = self.common_denominator * int(period_multiple)
         return {l: int(self.mesh_ratios[l] * q) for l in self.meshes}
 
+    def rms_grid(self) -> tuple | None:
+        """Where p{l}_rms looks, per coordinate, as (spacing, unit) in orders of Lambda / q.
+
+        p_l sums the bins spacing, 2 spacing, ... up to n_harmonics * unit * m of the period-m
+        basis Lambda / (q m): a mesh has spacing = unit = n_l q (its own harmonics and, on a
+        period-m motion, their 1/m subharmonics); a shaft twist, which every mesh excites, has
+        spacing 1 and unit q (every bin up to n_harmonics harmonics of mesh 1). None when that
+        is the paper's rule for every coordinate (q = 1 and every n_l = 1).
+        """
+        q = self.common_denominator
+        grid = tuple((int(r * q),) * 2 if kind == MESH else (1, q)
+                     for r, kind in zip(self.mesh_ratios, self.elements))
+        return None if all(g == (1, 1) for g in grid) else grid
+
     @property
     def is_general(self) -> bool:
         """True beyond the paper's form (more than two coordinates, or a shaft element)."""

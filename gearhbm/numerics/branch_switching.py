@@ -245,7 +245,7 @@ def join_halves(minus: Branch, plus: Branch) -> Branch:
     ok = minus.status == plus.status == "completed"
     return Branch(parameter=plus.parameter, param=cat(minus.param, plus.param), x=cat(minus.x, plus.x),
                   n_mesh=plus.n_mesh, harmonics=plus.harmonics, period_multiple=plus.period_multiple,
-                  ratio_den=plus.ratio_den, stable=cat(minus.stable, plus.stable),
+                  ratio_den=plus.ratio_den, rms_grid=plus.rms_grid, stable=cat(minus.stable, plus.stable),
                   multipliers=cat(minus.multipliers, plus.multipliers),
                   liouville_error=cat(minus.liouville_error, plus.liouville_error),
                   contact=cat(minus.contact, plus.contact), n_newton=cat(minus.n_newton, plus.n_newton),

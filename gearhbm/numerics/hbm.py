@@ -30,7 +30,7 @@ from gearhbm.model.equations import GearTrainModel
 from gearhbm.numerics.crossing import dead_zone_gaps
 from gearhbm.numerics.hb_functions import (BufferedCall, EvaluationStats, HBFunctions, constant_matrix,
                                           triplet_matrix)
-from gearhbm.results.records import contact_regime, paper_rms
+from gearhbm.results.records import contact_regime, mesh_order_rms
 from gearhbm.results.status import Status, check_on_failure
 
 # Built CasADi Functions, shared by every HarmonicBalance of the same shape in this process.
@@ -61,6 +61,8 @@ class PeriodicSolution:
     status: Status = Status.COMPLETED     # COMPLETED (converged) or NOT_CONVERGED
     message: str = ""
     stats: dict = field(default_factory=dict)
+    period_multiple: int = 1
+    rms_grid: tuple | None = None         # ModelParams.rms_grid(): where rms() looks
 
     def __repr__(self) -> str:
         return (f"PeriodicSolution(Lambda={self.Lambda:.6g}, n_mesh={self.n_mesh}, harmonics={self.harmonics}, "
@@ -83,8 +85,11 @@ class PeriodicSolution:
     def mean(self) -> np.ndarray:
         return self.coefficients()[:, 0]
 
-    def rms(self, n_harmonics: int = 3) -> np.ndarray:
-        return paper_rms(self.amplitudes(), n_harmonics)
+    def rms(self, n_harmonics: int = 3, orders: str = "mesh") -> np.ndarray:
+        """p_rms as in ``Branch.rms``: the first n_harmonics harmonics of each mesh's frequency
+        (``orders = "fundamental"``: of Lambda / q), with the 1/m subharmonics of period m."""
+        grid = self.rms_grid if orders == "mesh" else None
+        return mesh_order_rms(self.amplitudes(), grid, n_harmonics, self.period_multiple)
 
 
 class HarmonicBalance:
@@ -479,7 +484,8 @@ class HarmonicBalance:
         ok = bool(np.isfinite(nr) and nr <= tol and np.all(np.isfinite(x)))
         msg = "converged" if ok else f"Newton stopped after {it} iterations with residual {nr:.3e} > tol {tol:.1e}"
         sol = PeriodicSolution(x=x, P=P, n_mesh=self.n_mesh, harmonics=self.R, residual_norm=nr,
-                               nit=it, status=Status.COMPLETED if ok else Status.NOT_CONVERGED, message=msg)
+                               nit=it, status=Status.COMPLETED if ok else Status.NOT_CONVERGED, message=msg,
+                               period_multiple=self.m, rms_grid=self.model.params.rms_grid())
         if not ok and on_failure == "raise":
             raise ConvergenceError(f"harmonic balance at Lambda = {P[0]:.6g}: {msg}")
         return sol

@@ -37,7 +37,7 @@ from gearhbm import caches, fourier
 from gearhbm.validation import is_int as _is_int
 from gearhbm.errors import ArgumentError, ConvergenceError
 from gearhbm.numerics.periods import detect_period
-from gearhbm.results.records import SweepResult, contact_regime
+from gearhbm.results.records import RMS_ORDERS, SweepResult, contact_regime, mesh_order_rms, rms_unit
 from gearhbm.results.status import Status, check_on_failure
 
 __all__ = ["IntegrationOptions", "simulate", "steady_state", "sweep", "clear_cache"]
@@ -74,7 +74,11 @@ class IntegrationOptions:
     harmonics : int
         Harmonics of w0 = Lambda / q whose amplitudes are reported.
     rms_harmonics : int
-        The rms sums every DFT bin with 0 < w <= rms_harmonics * w0 (3 = the paper's p_rms).
+        N of p_rms (3 = the paper's): the rms sums the DFT bins of the first N harmonics of each
+        mesh's own frequency and, on a period-m motion, their 1/m subharmonics
+        (:func:`gearhbm.results.records.mesh_order_rms`); for n_l = 1 every bin with 0 < w <= N w0.
+    rms_orders : str
+        "mesh" (default) as above, or "fundamental": every bin 0 < w <= N w0 for every mesh.
     method : str
         CVODES multistep method, "adams" (default; the problem is not stiff) or "bdf".
     max_steps : int
@@ -91,6 +95,7 @@ class IntegrationOptions:
     samples_per_period: int = 256
     harmonics: int = 9
     rms_harmonics: int = 3
+    rms_orders: str = "mesh"
     method: str = "adams"
     max_steps: int = 50000
 
@@ -116,6 +121,8 @@ class IntegrationOptions:
         if not (_is_int(self.samples_per_period) and self.samples_per_period >= q_min):
             raise ArgumentError("samples_per_period", self.samples_per_period,
                               f"an integer >= 2 * max(harmonics, rms_harmonics) + 1 = {q_min}")
+        if self.rms_orders not in RMS_ORDERS:
+            raise ArgumentError("rms_orders", self.rms_orders, f"one of {list(RMS_ORDERS)}")
         if self.method not in _METHODS:
             raise ArgumentError("method", self.method, f"one of {list(_METHODS)}")
         if not (_is_int(self.max_steps) and self.max_steps >= 100):
@@ -297,6 +304,11 @@ def steady_state(model, Lambda: float, y0=None, options: IntegrationOptions | No
     """
     opts = _options(options)
     y = _check_inputs(model, Lambda, y0)
+    grid = model.params.rms_grid() if opts.rms_orders == "mesh" else None
+    q_min = 2 * max(opts.harmonics, opts.rms_harmonics * rms_unit(grid)) + 1
+    if opts.samples_per_period < q_min:
+        raise ArgumentError("samples_per_period", opts.samples_per_period, f"an integer >= {q_min} (2 N max(n_l q) + 1: "
+                            "the DFT must resolve N harmonics of the fastest mesh)")
     L = model.n_mesh
     Pv = model.P(Lambda)
     n_map = 2 * opts.max_period
@@ -313,10 +325,10 @@ def steady_state(model, Lambda: float, y0=None, options: IntegrationOptions | No
     samples = np.vstack([poincare[-1][None, :], W[:-1]])     # M*Q equally spaced, no end point
     final = W[-1].copy()
 
-    R = max(opts.harmonics, opts.rms_harmonics) * M
+    R = max(opts.harmonics, opts.rms_harmonics * rms_unit(grid)) * M
     coeffs = fourier.coefficients_from_samples(samples[:, :L].T, R)     # (L, 2R+1)
     amps = fourier.amplitudes(coeffs)                                  # bins k w0 / M, k = 1..R
-    rms = np.sqrt(np.sum(amps[:, :opts.rms_harmonics * M] ** 2, axis=1))
+    rms = mesh_order_rms(amps, grid, opts.rms_harmonics, M)
     harm = amps[:, M - 1::M][:, :opts.harmonics]
     T = model.excitation_period(Lambda)
     return {

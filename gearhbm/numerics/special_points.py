@@ -15,7 +15,7 @@ import numpy as np
 from gearhbm import fourier
 from gearhbm.errors import ConvergenceError
 from gearhbm.numerics.correctors import unit_tangent_of
-from gearhbm.results.records import Branch, SpecialPoint, paper_rms
+from gearhbm.results.records import Branch, SpecialPoint, mesh_order_rms, paper_rms
 from gearhbm.results.status import Status
 
 
@@ -137,7 +137,14 @@ class BranchRecorder:
             except (ConvergenceError, np.linalg.LinAlgError):
                 y, located = ya, False
         return SpecialPoint(kind=kind, index=index, param=float(y[-1]), x=y[:-1].copy(),
-                            rms=paper_rms(fourier.amplitudes(y[:-1].reshape(self.hb.n_mesh, self.hb.nc))), located=located)
+                            rms=self._rms(y), located=located)
+
+    def _rms(self, y):
+        """The point's stored rms (N = 3; the tables recompute it with the study's N). The paper's
+        models keep what older files hold, orders 1..3 of the basis, also on a period-m branch."""
+        amps = fourier.amplitudes(y[:-1].reshape(self.hb.n_mesh, self.hb.nc))
+        grid = self.hb.model.params.rms_grid()
+        return paper_rms(amps) if grid is None else mesh_order_rms(amps, grid, 3, self.hb.m)
 
     def _refine(self, ya, ta, ds, opts, test, at):
         """Root of `test` on the arclength s in (0, ds): Illinois with a bisection safeguard.
@@ -193,6 +200,7 @@ class BranchRecorder:
         return Branch(
             parameter=parameter, param=Y[:, -1], x=Y[:, :-1], n_mesh=self.hb.n_mesh,
             harmonics=self.hb.R, period_multiple=self.hb.m, ratio_den=self.hb.q,
+            rms_grid=self.hb.model.params.rms_grid(),
             stable=np.array(self.stable) if has_f else None,
             multipliers=np.array(self.mu) if has_f else None,
             liouville_error=np.array(self.lio) if has_f else None,

@@ -4,7 +4,7 @@ A period-m solution is stored on the fundamental w0 = Lambda / (q m): coefficien
 frequency k Lambda / (q m). The harmonics of the excitation period T = 2 pi q / Lambda are the
 orders k = m, 2m, ...; the others are the subharmonics. The rms sums every order with
 0 < k Lambda / (q m) <= rms_harmonics Lambda / q (orders 1 .. rms_harmonics * m), as the NI
-reference does. Pure NumPy: figures and tables use these without the solvers.
+reference does (for a train with n_l != 1 or q > 1: at each mesh's orders, ``mesh_order_rms``). Pure NumPy: figures and tables use these without the solvers.
 """
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ import numpy as np
 
 from gearhbm import fourier
 from gearhbm.errors import ArgumentError
+from gearhbm.results.records import mesh_order_rms
 
 
 def _check_factor(factor) -> int:
@@ -117,10 +118,10 @@ def subharmonic_amplitudes(x, n_mesh: int, m: int) -> tuple[np.ndarray, np.ndarr
     return k[sub] / m, a[:, sub]
 
 
-def period_rms(x, n_mesh: int, m: int, rms_harmonics: int = 3) -> np.ndarray:
-    """(L,) sqrt(sum A_k^2) over the orders 1 .. rms_harmonics * m (the NI reference's rms)."""
-    a = amplitudes(x, n_mesh)[:, : rms_harmonics * m]
-    return np.sqrt(np.sum(a**2, axis=-1))
+def period_rms(x, n_mesh: int, m: int, rms_harmonics: int = 3, grid=None) -> np.ndarray:
+    """(L,) the NI reference's rms: with ``grid`` None (the paper's models), sqrt(sum A_k^2) over
+    the orders 1 .. rms_harmonics * m; else at each mesh's orders (:func:`mesh_order_rms`)."""
+    return mesh_order_rms(amplitudes(x, n_mesh), grid, rms_harmonics, m)
 
 
 def mean(x, n_mesh: int) -> np.ndarray:
@@ -141,7 +142,7 @@ def branch_table(branch, rms_harmonics: int = 3, branch_id: int = 0, orders: int
     nk = A.shape[2] if orders is None else min(orders, A.shape[2])
     cols = {"branch": np.full(N, branch_id), "period": np.full(N, m),
             branch.parameter: np.asarray(branch.param)}
-    rms = np.sqrt(np.sum(A[:, :, : rms_harmonics * m] ** 2, axis=2))
+    rms = mesh_order_rms(A, branch.rms_grid, rms_harmonics, m)
     for i in range(L):
         cols[f"p{i + 1}_rms"] = rms[:, i]
     for i in range(L):

@@ -1,8 +1,10 @@
 """Result records: plain dataclasses of arrays that save to open formats.
 
-Response measures follow the paper (section 4.1): A_r is the amplitude of harmonic r of the
-fundamental, and the paper's rms is p_rms = sqrt(sum_{r=1}^{N} A_r^2) with no factor 1/2
-(N = 3 harmonics by default). The true RMS of the fluctuation, sqrt(sum A_r^2 / 2) over every
+Response measures follow the paper (section 4.1): A_r is the amplitude of harmonic r, and the
+paper's rms is p_rms = sqrt(sum_{r=1}^{N} A_r^2) with no factor 1/2 (N = 3 by default). For a
+train, p{l}_rms is taken at mesh orders: the first N harmonics of mesh l's own frequency
+n_l Lambda (and on a period-m motion their 1/m subharmonics; :func:`mesh_order_rms`), which is
+the paper's number when n_l = 1. The true RMS of the fluctuation, sqrt(sum A_r^2 / 2) over every
 harmonic, is reported beside it as ``p*_rms_true``.
 """
 from __future__ import annotations
@@ -16,6 +18,11 @@ import numpy as np
 from gearhbm import fourier
 from gearhbm.results.status import Status
 
+# What p{l}_rms sums: "mesh", the first harmonics of each mesh's own frequency (the issue's
+# definition, equal to the paper's for n_l = 1), or "fundamental", the first harmonics of
+# Lambda / q whatever the mesh (the paper's own rule, as printed for its Fig. 10 with n = 2).
+RMS_ORDERS = ("mesh", "fundamental")
+
 # Labels of the contact-regime codes 0, 1, 2 of contact_regime (tables, summaries, figures).
 CONTACT_LABELS = ("no_impact", "single_sided", "double_sided")
 
@@ -24,6 +31,32 @@ def paper_rms(amps: np.ndarray, n_harmonics: int = 3) -> np.ndarray:
     """sqrt(sum_{r=1}^{N} A_r^2) along the last axis."""
     a = np.asarray(amps, dtype=float)[..., :n_harmonics]
     return np.sqrt(np.sum(a**2, axis=-1))
+
+
+def mesh_order_rms(amps: np.ndarray, grid=None, n_harmonics: int = 3, period_multiple: int = 1) -> np.ndarray:
+    """p_rms at mesh orders from amplitudes (..., L, H) of orders 1..H of Lambda / (q m).
+
+    ``grid`` is ``ModelParams.rms_grid()``: per coordinate (spacing, unit), summing the bins
+    spacing, 2 spacing, ... <= n_harmonics * unit * m (orders above H are not in the basis and
+    are left out). None is the paper's rule for every coordinate: orders 1 .. n_harmonics * m.
+    """
+    if grid is None:
+        return paper_rms(amps, n_harmonics * period_multiple)
+    a = np.asarray(amps, dtype=float)
+    out = [np.sqrt(np.sum(a[..., l, s - 1:n_harmonics * u * period_multiple:s] ** 2, axis=-1))
+           for l, (s, u) in enumerate(grid)]
+    return np.stack(out, axis=-1)
+
+
+def rms_bins(grid, n_mesh: int, n_harmonics: int, period_multiple: int, R: int) -> list[range]:
+    """Per coordinate, the orders (1..R) of Lambda / (q m) that :func:`mesh_order_rms` sums."""
+    grid = grid or ((1, 1),) * n_mesh
+    return [range(s, min(n_harmonics * u * period_multiple, R) + 1, s) for s, u in grid]
+
+
+def rms_unit(grid) -> int:
+    """The highest order of Lambda / q that the rms of `grid` reaches per harmonic (1: the paper's)."""
+    return 1 if grid is None else max(u for _, u in grid)
 
 
 def true_rms(amps: np.ndarray) -> np.ndarray:
@@ -67,10 +100,12 @@ class SpecialPoint:
         return (f"SpecialPoint({self.kind}, param={self.param:.6g}, index={self.index}{mu}"
                 f"{'' if self.located else ', bracketed only'})")
 
-    def as_row(self, pname: str, n_mesh: int) -> dict:
+    def as_row(self, pname: str, n_mesh: int, rms=None) -> dict:
+        """A row of special_points.csv; ``rms`` replaces the stored one (the branch's rule)."""
+        rms = self.rms if rms is None else rms
         row = {"kind": self.kind, pname: self.param}
         for i in range(n_mesh):
-            row[f"p{i + 1}_rms"] = float(self.rms[i])
+            row[f"p{i + 1}_rms"] = float(rms[i])
         row["multiplier_re"] = np.nan if self.multiplier is None else float(np.real(self.multiplier))
         row["multiplier_im"] = np.nan if self.multiplier is None else float(np.imag(self.multiplier))
         row["index"] = self.index
@@ -90,6 +125,7 @@ class Branch:
     period_multiple: int = 1             # m: fundamental = Lambda / (q m)
     ratio_den: int = 1
     stable: np.ndarray | None = None
+    rms_grid: tuple | None = None        # ModelParams.rms_grid(): where p{l}_rms looks (None: paper)
     multipliers: np.ndarray | None = None  # (N, 2L) complex
     liouville_error: np.ndarray | None = None
     contact: np.ndarray | None = None    # (N, L) int codes
@@ -102,6 +138,8 @@ class Branch:
 
     def __post_init__(self):
         self.status = Status(self.status)    # plain strings (files, older callers) become Status
+        if self.rms_grid is not None:
+            self.rms_grid = tuple(tuple(int(v) for v in g) for g in self.rms_grid)
 
     def __len__(self):
         return len(self.param)
@@ -133,22 +171,37 @@ class Branch:
     def mean(self) -> np.ndarray:
         return self.coefficients()[..., 0]
 
-    def rms(self, n_harmonics: int = 3) -> np.ndarray:
-        """Paper rms over the first n_harmonics harmonics of Lambda / q, i.e. orders 1..n*m of
-        the period-m fundamental (subharmonics included: the same bins as the NI rms)."""
-        return paper_rms(self.amplitudes(), n_harmonics * self.period_multiple)
+    def rms(self, n_harmonics: int = 3, orders: str = "mesh") -> np.ndarray:
+        """p_rms over the first n_harmonics harmonics of each mesh's frequency, with the 1/m
+        subharmonics of a period-m branch (the same bins as the NI rms); ``orders =
+        "fundamental"``: over harmonics of Lambda / q whatever the mesh (RMS_ORDERS)."""
+        return self.rms_of(self.amplitudes(), n_harmonics, orders)
+
+    def rms_of(self, amps: np.ndarray, n_harmonics: int = 3, orders: str = "mesh") -> np.ndarray:
+        """:meth:`rms` of amplitudes on this branch's basis (a special point's, say)."""
+        grid = self.rms_grid if orders == "mesh" else None
+        return mesh_order_rms(amps, grid, n_harmonics, self.period_multiple)
+
+    def special_rows(self, rms_harmonics: int = 3, orders: str = "mesh") -> list[dict]:
+        """Rows of results/special_points.csv, their rms by the rule of :meth:`rms`."""
+        shape = (self.n_mesh, 2 * self.harmonics + 1)
+        rows = []
+        for sp in self.special_points:
+            amps = fourier.amplitudes(np.asarray(sp.x).reshape(shape))
+            rows.append(sp.as_row(self.parameter, self.n_mesh, rms=self.rms_of(amps, rms_harmonics, orders)))
+        return rows
 
     def mu_abs_max(self) -> np.ndarray:
         if self.multipliers is None:
             return np.full(len(self), np.nan)
         return np.max(np.abs(self.multipliers), axis=1)
 
-    def table(self, rms_harmonics: int = 3, branch_id: int = 0) -> dict:
+    def table(self, rms_harmonics: int = 3, branch_id: int = 0, orders: str = "mesh") -> dict:
         """Columns of results/branch.csv (README, "Output files")."""
         N, L, R = len(self), self.n_mesh, self.harmonics
         amps, mean = self.amplitudes(), self.mean()
         cols = {"branch": np.full(N, branch_id), self.parameter: np.asarray(self.param)}
-        rms = self.rms(rms_harmonics)
+        rms = self.rms_of(amps, rms_harmonics, orders)
         for i in range(L):
             cols[f"p{i + 1}_rms"] = rms[:, i]
         for i in range(L):
@@ -174,9 +227,9 @@ class Branch:
             cols["liouville_error"] = np.asarray(self.liouville_error)
         return cols
 
-    def to_pandas(self, rms_harmonics: int = 3):
+    def to_pandas(self, rms_harmonics: int = 3, orders: str = "mesh"):
         """The columns of :meth:`table` as a pandas DataFrame (needs pandas)."""
-        return _data_frame(self.table(rms_harmonics), "Branch")
+        return _data_frame(self.table(rms_harmonics, orders=orders), "Branch")
 
     # --- persistence ---------------------------------------------------------------------------
     def save(self, path) -> None:
@@ -194,6 +247,8 @@ class Branch:
                                     "multiplier": None if s.multiplier is None else
                                     [float(np.real(s.multiplier)), float(np.imag(s.multiplier))],
                                     "located": s.located} for s in self.special_points]}
+        if self.rms_grid is not None:          # absent for the paper's rule: older files stay the same
+            meta["rms_grid"] = [list(g) for g in self.rms_grid]
         _save_pair(path, arrays, meta)
 
     @classmethod

@@ -7,6 +7,7 @@ import numpy as np
 from gearhbm import validation as v
 from gearhbm.errors import ArgumentError, ConfigError
 from gearhbm.numerics.hbm import AFT_RULES, check_aft
+from gearhbm.results.records import RMS_ORDERS
 from gearhbm.study import resources as res
 from gearhbm.study.schema import Key, in_section, keys_to_dict, parse_keys, section
 
@@ -63,8 +64,14 @@ def _mesh_ratios(name, value, values):
         parse=_time_points, valid_doc=">= 2R+1 (memory)", type_doc="integer, or list (multi-frequency)",
         json={"oneOf": [{"type": "integer", "minimum": 3}, {"type": "array", "items": {"type": "integer"}}]}),
     Key("smoothing", "number", 0.0, "eps of the smoothed dead zone. 0 is the exact dead zone", ge=0),
-    Key("rms_harmonics", "integer", 3, "N in the paper's rms, p_rms = sqrt(sum_{r=1}^N A_r^2). It is capped at R",
-        ge=1, le=res.MAX_HARMONICS),
+    Key("rms_harmonics", "integer", 3, "N in the paper's rms, p_rms = sqrt(sum_{r=1}^N A_r^2): p{l}_rms sums "
+        "the first N harmonics of mesh l's own frequency n_l Lambda (see `rms_orders`); harmonics beyond R "
+        "are not in the basis", ge=1, le=res.MAX_HARMONICS),
+    Key("rms_orders", "string", "mesh", '`"mesh"`: p{l}_rms at the orders of mesh l (harmonics of n_l Lambda, '
+        "and on a period-m motion their 1/m subharmonics; a shaft twist: every order up to N Lambda). "
+        '`"fundamental"`: harmonics of the fundamental Lambda / q whatever the mesh, the paper\'s rule as '
+        "printed (its Fig. 10 with n = 2). The two agree when every n_l = 1", choices=RMS_ORDERS,
+        omit_default=True),
     Key("period_multiple", "integer", 1, "m: 1 for period-one motions, 2 for period-two, ... The excitation "
         "frequency Lambda is harmonic m of w0, so m <= R", ge=1, le=lambda d: min(d["harmonics"]) if isinstance(d["harmonics"], tuple) else d["harmonics"],
         valid_doc="1..R"),
@@ -127,6 +134,9 @@ def _check_multi_frequency(values: dict, d: dict) -> None:
         raise ConfigError("hbm.period_multiple", values["period_multiple"], '1 with method = "multi_frequency"')
     if values["aft"] != "sampled":
         raise ConfigError("hbm.aft", values["aft"], '"sampled" with method = "multi_frequency"')
+    if values["rms_orders"] != "mesh":
+        raise ConfigError("hbm.rms_orders", values["rms_orders"], '"mesh" with method = "multi_frequency" '
+                          "(its rms is at the orders of each base frequency)")
     if "time_points" not in d:
         R = values["harmonics"]
         values["time_points"] = tuple(4 * r for r in R) if isinstance(R, tuple) else 4 * R

@@ -98,10 +98,16 @@ NI_OPTIONS = option_keys(IntegrationOptions, {
     "samples_per_period": ("time samples per period in the recorded window", ">= 2 max(harmonics, rms_harmonics) + 1"),
     "harmonics": ("harmonics of w0 whose amplitudes are written (`p1_A1`...)", ">= 1"),
     "rms_harmonics": ("harmonics in the rms (3 = the paper's)", ">= 1", "`hbm.rms_harmonics`"),
+    "rms_orders": ("what the rms sums, as `hbm.rms_orders`", "`mesh`, `fundamental`", "`hbm.rms_orders`"),
     "method": ("CVODES multistep method (the problem is not stiff)", "`adams`, `bdf`"),
     "max_steps": ("CVODES step limit between two output points", ">= 100")},
     limits={"harmonics": res.ni_harmonics_key, "rms_harmonics": res.ni_harmonics_key,
             "max_steps": res.step_limit_key})
+
+
+# Options that older study files do not have: in to_dict only when they differ from the default,
+# so the config hashes of those studies stay the same.
+NI_NEW_OPTIONS = {"rms_orders": IntegrationOptions.rms_orders}
 
 
 def _ni_step(name, value, values):
@@ -144,11 +150,12 @@ class NiSection:
                             check=False)
         opts = build_options("ni", IntegrationOptions, cls.OPTIONS,
                              {k: x for k, x in d.items() if k not in cls.KEYS},
-                             overrides={"rms_harmonics": hbm.rms_harmonics})
+                             overrides={"rms_harmonics": hbm.rms_harmonics, "rms_orders": hbm.rms_orders})
         return cls(**values, options=opts)
 
     def to_dict(self) -> dict:
-        return {**keys_to_dict(self.FIELDS, self), **self.options}
+        opts = {k: x for k, x in self.options.items() if not (k in NI_NEW_OPTIONS and x == NI_NEW_OPTIONS[k])}
+        return {**keys_to_dict(self.FIELDS, self), **opts}
 
     @property
     def directions(self) -> tuple:

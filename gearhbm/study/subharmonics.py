@@ -61,7 +61,7 @@ def compare_periodic_with_ni(model, branches, sweeps, harmonics, time_points, rm
                     sol = hb.solve(L, x0=b.x[i], on_failure="record")
                     if not sol.success or sh.subharmonic_norm(sol.x, model.n_mesh, m) < 1e-4:
                         continue
-                    rms = sh.period_rms(sol.x, model.n_mesh, m, rms_harmonics)
+                    rms = sh.period_rms(sol.x, model.n_mesh, m, rms_harmonics, model.params.rms_grid())
                     err = float(np.max(np.abs(rms / ni_rms - 1)))
                     if best is None or err < best["rel_err_max"]:
                         fr = fl.analyse(sol.x, sol.P)
@@ -100,7 +100,7 @@ def run_subharmonics(model, directory: Path, *, harmonics: int, time_points: int
     for i, b in enumerate(branches):
         for s in b.special_points:
             row = {"branch": i, "period": b.period_multiple, **s.as_row(b.parameter, b.n_mesh)}
-            for k, v in enumerate(sh.period_rms(s.x, b.n_mesh, b.period_multiple)):
+            for k, v in enumerate(sh.period_rms(s.x, b.n_mesh, b.period_multiple, grid=b.rms_grid)):
                 row[f"p{k + 1}_rms"] = v
             sps.append(row)
     write_rows_csv(res / "period2_special_points.csv", sps)

@@ -87,11 +87,11 @@ def run(ctx) -> Outcome:
         bar.close()
     res = ctx.directory / sub
     branch.save(res / "branch")
-    table = branch.table(cfg.hbm.rms_harmonics)
+    table = branch.table(cfg.hbm.rms_harmonics, orders=cfg.hbm.rms_orders)
     if has_scales(hb.model.params) and branch.parameter in ("Lambda", "Omega") and len(branch):
         table.update(branch_columns(branch, hb.model.params))   # rpm, Hz, N, um (a [train] model)
     write_csv(res / "branch.csv", table)
-    rows = [sp.as_row(branch.parameter, branch.n_mesh) for sp in branch.special_points]
+    rows = branch.special_rows(cfg.hbm.rms_harmonics, cfg.hbm.rms_orders)
     write_rows_csv(res / "special_points.csv", rows, header=special_header(branch.parameter, branch.n_mesh))
     kinds: dict = {}
     for sp in branch.special_points:
