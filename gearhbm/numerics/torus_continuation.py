@@ -8,7 +8,7 @@ The step halves when the corrector fails or lands more than 2 ds from its predic
 acceptance rule as period-one continuation), and grows after easy steps.
 
 Every point can carry its :class:`~gearhbm.numerics.torus_stability.TorusStability` (Lyapunov
-exponents and the Liouville check).
+exponents, or Floquet multipliers for commensurate bases, and the Liouville check).
 """
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ import numpy as np
 from gearhbm.errors import ArgumentError, ConvergenceError
 from gearhbm.results.status import Status
 from gearhbm.numerics.multi_frequency import MultiFrequencyHB, TorusSolution
-from gearhbm.numerics.torus_stability import lyapunov_exponents
+from gearhbm.numerics.torus_stability import torus_point_stability
 
 MAX_CORRECTION = 2.0       # a corrected point further than this many ds from its predictor is refused
 
@@ -50,7 +50,8 @@ class TorusBranch:
     def table(self, n_harmonics: int = 3) -> dict:
         """Columns: Lambda; per coordinate l, p{l}_rms at its own mesh orders (the first
         `n_harmonics` harmonics of its base frequency), p{l}_rms_true and p{l}_mean; with stability,
-        stable (1, 0, or -1 undecided), lyapunov_max and liouville_error."""
+        stable (1, 0, or -1 undecided), lyapunov_max (the largest exponent; from the monodromy,
+        log max|mu| / (q T)), mu_abs_max (monodromy only) and liouville_error."""
         ex = self.hb.excitation
         cols = {"Lambda": np.asarray(self.Lambda, float)}
         pts = [self.point(i) for i in range(len(self))]
@@ -62,6 +63,9 @@ class TorusBranch:
         if self.stability:
             cols["stable"] = np.array([-1 if s.stable is None else int(s.stable) for s in self.stability])
             cols["lyapunov_max"] = np.array([s.largest for s in self.stability])
+            if any(s.multipliers is not None for s in self.stability):
+                cols["mu_abs_max"] = np.array([np.nan if s.multipliers is None else float(np.abs(s.multipliers[0]))
+                                               for s in self.stability])
             cols["liouville_error"] = np.array([s.liouville_error for s in self.stability])
         return cols
 
@@ -105,7 +109,7 @@ def _tangent(hb, x, lam, previous):
 
 def trace(hb: MultiFrequencyHB, start: float, stop: float, ds: float = 0.01, ds_min: float = 1e-5,
           ds_max: float = 0.05, max_steps: int = 5000, tol: float = 1e-9, x0=None, stability: bool = True,
-          callback=None, **stability_options) -> TorusBranch:
+          callback=None, stability_callback=None, **stability_options) -> TorusBranch:
     """Trace the torus branch from Lambda = `start` to `stop` (either direction).
 
     Parameters
@@ -115,9 +119,13 @@ def trace(hb: MultiFrequencyHB, start: float, stop: float, ds: float = 0.01, ds_
         than its length backwards (status left_range).
     ds, ds_min, ds_max : initial, smallest and largest arclength steps.
     x0 : initial guess at `start` (default: the static deflection).
-    stability : compute the Lyapunov exponents of every point (``stability_options`` go to
-        :func:`~gearhbm.numerics.torus_stability.lyapunov_exponents`).
+    stability : decide the stability of every point after the trace
+        (:func:`~gearhbm.numerics.torus_stability.torus_point_stability`: the monodromy over the
+        common period for commensurate bases with a small denominator, else the Lyapunov
+        exponents; ``stability_options`` go to it).
     callback : called as callback(points, Lambda) after each accepted point.
+    stability_callback : called as stability_callback(done, total, Lambda) after each point of
+        the stability pass (it runs after the trace).
     """
     for name, v in (("start", start), ("stop", stop)):
         if not (np.isfinite(v) and v > 0):
@@ -167,6 +175,8 @@ def trace(hb: MultiFrequencyHB, start: float, stop: float, ds: float = 0.01, ds_
             break
     branch = TorusBranch(np.array(lams), np.array(xs), hb, status, message)
     if stability:
-        branch.stability = [lyapunov_exponents(branch.point(i), hb.excitation, **stability_options)
-                            for i in range(len(branch))]
+        for i in range(len(branch)):
+            branch.stability.append(torus_point_stability(branch.point(i), hb.excitation, **stability_options))
+            if stability_callback is not None:
+                stability_callback(i + 1, len(branch), float(branch.Lambda[i]))
     return branch

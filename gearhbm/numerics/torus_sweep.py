@@ -26,7 +26,7 @@ from gearhbm.errors import ArgumentError, ConvergenceError
 from gearhbm.model.clearance import dead_zone
 from gearhbm.numerics.multi_frequency import MultiFrequencyHB
 from gearhbm.numerics.torus_record import fit_torus, torus_test
-from gearhbm.numerics.torus_stability import lyapunov_exponents
+from gearhbm.numerics.torus_stability import torus_point_stability
 
 
 @dataclass(frozen=True)
@@ -74,10 +74,50 @@ def _integrators(ex, opts: TorusSweepOptions, smoothing: float = 0.0):
     rhs = ca.vertcat(v, *acc) * (2 * np.pi / lam)
     dae = {"x": y, "t": s, "p": par, "ode": rhs}
     o = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": 200000}
-    settle = ca.integrator("torus_settle", "cvodes", dae, 0.0, [float(opts.transient)], o)
+    # The settle run is one output interval: its step limit grows with its length (a mesh cycle
+    # takes up to ~1000 steps near impacts), so a long transient is not refused by CVODES.
+    settle = ca.integrator("torus_settle", "cvodes", dae, 0.0, [float(opts.transient)],
+                           {**o, "max_num_steps": max(200000, 2000 * opts.transient)})
     grid = np.arange(1, opts.record * opts.samples_per_cycle + 1) / opts.samples_per_cycle
     record = ca.integrator("torus_record", "cvodes", dae, 0.0, grid.tolist(), o)
     return settle, record, grid
+
+
+def ni_from_torus(hb: MultiFrequencyHB, solution, options: TorusSweepOptions | None = None) -> tuple:
+    """NI started on an HB torus point: does it stay there?
+
+    Integrates the equations of `hb` from the state of `solution` (a TorusSolution of `hb`) at
+    t = 0 for ``options.transient`` mesh-1 cycles, records ``options.record`` more and returns
+    (on_torus, max_rel_diff): 1 if that record passes the torus test, else 0, and its largest
+    relative rms difference from the HB point at the mesh orders. A stable HB torus that NI
+    started on it keeps is a motion NI can reach (it may coexist with another one).
+    """
+    opts = options or TorusSweepOptions()
+    ex = hb.excitation
+    if len(ex.rates) < 2:
+        raise ArgumentError("hb", ex.rates, "two or more base frequencies (a torus)")
+    settle, record, grid = _integrators(ex, opts, hb.smoothing)
+    rms = [solution.mesh_order_rms(0 if base is None else base)[l] for l, base in enumerate(ex.base_of)]
+    return _ni_from_torus(solution, solution.Lambda, 0.0, hb, ex, opts, settle, record, grid, rms)
+
+
+def _ni_from_torus(sol, lam, s0, hb, ex, opts, settle, record, grid, hb_rms) -> tuple:
+    """Integrate from the HB torus state at cycle s0 (a side run: the sweep's own state is kept):
+    (1 if the record after `transient` cycles is on a torus, else 0; its largest rms difference
+    from HB at the mesh orders)."""
+    L = ex.n_coordinates
+    t0 = np.array([2 * np.pi * s0 / lam])
+    y = np.concatenate([sol.samples(t0)[:, 0], sol.velocities(t0)[:, 0]])
+    y = np.asarray(settle(x0=y, p=[lam, s0])["xf"]).ravel()
+    s1 = s0 + opts.transient
+    X = np.asarray(record(x0=y, p=[lam, s1])["xf"])
+    t = 2 * np.pi * (s1 + grid) / lam
+    spc = opts.samples_per_cycle
+    curve = torus_test(X[:, spc - 1::spc].T, t[spc - 1::spc], lam, ex.rates[1])
+    fit = fit_torus(t, X[:L], hb.basis, ex.rates, lam)
+    rms = [fit.mesh_order_rms(0 if base is None else base)[l] for l, base in enumerate(ex.base_of)]
+    diff = max(abs(a / b - 1) for a, b in zip(hb_rms, rms) if b > 0)
+    return int(curve.on_torus), float(diff)
 
 
 def _period(section: np.ndarray, max_period: int, tol: float) -> int:
@@ -99,7 +139,10 @@ def sweep_torus(hb: MultiFrequencyHB, lams, options: TorusSweepOptions | None = 
     Returns columns: Lambda, period, on_torus, curve_jump, fit_misfit; per coordinate l,
     p{l}_rms (its mesh orders), p{l}_rms_true, p{l}_mean from the NI record; hb_p{l}_rms from the
     HB solution and hb_max_rel_diff (NaN where HB did not converge); hb_stable, that HB point's
-    Lyapunov verdict (1, 0, -1: undecided or not computed), so stability and NI compare too.
+    Lyapunov verdict (1, 0, -1: undecided or not computed), so stability and NI compare too;
+    where NI is off the torus but that HB point is stable, NI is run again from the HB torus:
+    coexist_on_torus (1: it stays on a torus, the two motions coexist; 0: it leaves; -1: not run)
+    and coexist_max_rel_diff (its rms against HB's).
     """
     opts = options or TorusSweepOptions()
     ex = hb.excitation
@@ -107,7 +150,7 @@ def sweep_torus(hb: MultiFrequencyHB, lams, options: TorusSweepOptions | None = 
     settle, record, grid = _integrators(ex, opts, hb.smoothing)   # the HB's dead zone (exact or smoothed)
     y = np.concatenate([hb.static_guess().reshape(L, -1)[:, 0], np.zeros(L)]) if y0 is None else np.asarray(y0, float)
     cols: dict = {k: [] for k in ("Lambda", "period", "on_torus", "curve_jump", "fit_misfit", "hb_max_rel_diff",
-                                  "hb_stable")}
+                                  "hb_stable", "coexist_on_torus", "coexist_max_rel_diff")}
     for l in range(L):
         for k in ("rms", "rms_true", "mean"):
             cols[f"p{l + 1}_{k}"] = []
@@ -141,10 +184,17 @@ def sweep_torus(hb: MultiFrequencyHB, lams, options: TorusSweepOptions | None = 
             sol = hb.solve(lam, x0=fit.x)
             hb_rms = [sol.mesh_order_rms(0 if base is None else base)[l] for l, base in enumerate(ex.base_of)]
             diff = max(abs(a / b - 1) for a, b in zip(hb_rms, ni_rms) if b > 0)
-            st = lyapunov_exponents(sol, ex, cycles=100).stable if stability else None
+            st = torus_point_stability(sol, ex, cycles=100).stable if stability else None
         except ConvergenceError:
             hb_rms, diff, st = [np.nan] * L, np.nan, None
         cols["hb_stable"].append(-1 if st is None else int(st))
+        # NI off the torus while HB finds a stable one: two motions coexist, or HB is wrong. NI
+        # started on the HB torus tells which (1: it stays on a torus, 0: it leaves; -1 not run).
+        on, cdiff = -1, np.nan
+        if st and period == 0 and curve is not None and not curve.on_torus:
+            on, cdiff = _ni_from_torus(sol, lam, s0, hb, ex, opts, settle, record, grid, hb_rms)
+        cols["coexist_on_torus"].append(on)
+        cols["coexist_max_rel_diff"].append(cdiff)
         for l in range(L):
             cols[f"hb_p{l + 1}_rms"].append(hb_rms[l])
         cols["hb_max_rel_diff"].append(diff)

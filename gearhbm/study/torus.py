@@ -51,12 +51,21 @@ def run_branch(ctx) -> Outcome:
     c, o = cfg.continuation, cfg.continuation.make_options()
     hb = multi_frequency_hb(cfg)
     bar = Progress("hbm (multi-frequency)", "Lambda", c.start, c.stop, enabled=None if ctx.progress else False)
+    bars = [bar]
+
+    def on_stability(done, total, lam):
+        # the stability pass runs after the trace: its own progress line, so a long pass is not silent
+        if len(bars) == 1:
+            bar.close()
+            bars.append(Progress("hbm stability", "Lambda", total=total, enabled=None if ctx.progress else False))
+        bars[-1].sweep_callback(done, total, lam)
     try:
         branch = trace(hb, c.start, c.stop, ds=o.ds, ds_min=o.ds_min, ds_max=o.ds_max, max_steps=o.max_steps,
                        stability=cfg.stability.enabled,      # its own tol (a 2-norm: 1e-9)
-                       callback=guarded(lambda n, lam: bar.continuation_callback(lam, n)))
+                       callback=guarded(lambda n, lam: bar.continuation_callback(lam, n)),
+                       stability_callback=guarded(on_stability))
     finally:
-        bar.close()
+        bars[-1].close()        # the trace's bar is closed when the stability pass starts
     res = ctx.directory / sub
     table = {"branch": np.zeros(len(branch), dtype=int), **branch.table(cfg.hbm.rms_harmonics)}
     if "stable" not in table:
@@ -80,6 +89,7 @@ def run_branch(ctx) -> Outcome:
             "method": "multi_frequency", "special_points": {"fold": len(turns)} if turns else {},
             "bases": list(hb.excitation.rates), "unknowns": hb.n}
     if branch.stability:
+        info["stability_method"] = branch.stability[0].method
         info["unstable_points"] = int(np.sum(table["stable"] == 0))
         info["max_liouville_error"] = float(np.max(table["liouville_error"]))
     status = Status.INTERRUPTED if INTERRUPTS.flag else Status.COMPLETED
@@ -106,7 +116,9 @@ def run_sweep(ctx, direction: str) -> Outcome:
     atomic_write_bytes(res / f"sweep_{direction}.npz", npz_bytes(cols))
     periods = {str(k): int(np.sum(cols["period"] == k)) for k in sorted(set(cols["period"].tolist()))}
     ok = np.isfinite(cols["hb_max_rel_diff"])
+    tried = cols["coexist_on_torus"] >= 0
     info = {"points": int(len(lam)), "periods": periods, "on_torus": int(np.sum(cols["on_torus"])),
+            "coexisting_tori_confirmed": f"{int(np.sum(cols['coexist_on_torus'] == 1))} of {int(np.sum(tried))}",
             "hb_max_rel_diff": float(np.max(cols["hb_max_rel_diff"][ok])) if ok.any() else None}
     write_json(res / f"sweep_{direction}.json", {"method": "multi_frequency", "direction": direction, **info})
     return Outcome(info, [f"{sub}/sweep_{direction}.{e}" for e in ("csv", "npz", "json")], Status.COMPLETED, None)
