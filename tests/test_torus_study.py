@@ -36,6 +36,9 @@ transient_periods = 200
 kinds = ["rms"]
 dpi = 40
 """
+# The same study continued in kappa at Lambda = 0.8 ([ni] then needs its own Lambda range).
+IN_LAMBDA = "start = 1.3\nstop = 1.6\nds = 0.02\nds_max = 0.05\n\n[ni]\n"
+IN_KAPPA = 'parameter = "kappa"\nLambda = 0.8\nstart = 0.1\nstop = 0.3\nds = 0.02\nds_max = 0.05\n\n[ni]\nstart = 1.3\nstop = 1.6\n'
 
 
 def test_a_multi_frequency_study_traces_the_torus_and_compares_it_with_ni(tmp_path):
@@ -62,10 +65,17 @@ def test_a_multi_frequency_study_traces_the_torus_and_compares_it_with_ni(tmp_pa
     (("mesh_ratios = [1, 1.4142135623730951]", "mesh_ratios = [1, 1.5]"), "hbm.mesh_ratios"),  # commensurate
     (("mesh_ratios = [1, 1.4142135623730951]", "mesh_ratios = [2, 1.4]"), "hbm.mesh_ratios"),  # n_1 != 1
     (("[figures]", "[[cases]]\nname = \"a\"\n\n[figures]"), "hbm.method"),          # single studies only
+    ((IN_LAMBDA, IN_KAPPA.replace("kappa", "W12")), "continuation.parameter"),
+    ((IN_LAMBDA, IN_KAPPA), "ni"),                                                 # NI sweeps are in Lambda
+    ((IN_LAMBDA, IN_KAPPA.replace("stop = 0.3", "stop = 1.2").split("[ni]")[0] + "[xni]\n"),
+     "continuation.stop"),                                                         # kappa 1.2: kappa(t) < 0
 ])
 def test_bad_multi_frequency_studies_are_refused_naming_the_field(change, field):
+    text = STUDY.replace(*change)
+    if "[xni]" in text:                        # no [ni] at all
+        text = text.split("[xni]")[0] + "[figures]" + text.split("[figures]")[1]
     with pytest.raises(ConfigError) as err:
-        loads_study(STUDY.replace(*change))
+        loads_study(text)
     assert err.value.field == field and len(str(err.value).splitlines()) == 1
 
 
@@ -73,3 +83,14 @@ def test_period_one_studies_keep_their_normalized_hbm_table():
     cfg = loads_study(STUDY.replace('method = "multi_frequency"\n', "").replace("[4, 4]", "4")
                       .replace("[16, 16]", "16").replace("mesh_ratios = [1, 1.4142135623730951]\n", ""))
     assert set(cfg.to_dict()["hbm"]) == {"harmonics", "time_points", "smoothing", "rms_harmonics", "period_multiple"}
+
+
+def test_a_multi_frequency_branch_in_kappa_from_a_study_file(tmp_path):
+    text = (STUDY.replace("start = 1.3\nstop = 1.6", 'parameter = "kappa"\nLambda = 0.8\nstart = 0.1\nstop = 0.3')
+            .split("[ni]")[0] + "[stability]\nenabled = false\n[figures]\nkinds = [\"rms\"]\ndpi = 40\n")
+    d = write(tmp_path / "k", text)
+    m = run_study(d, progress=False)
+    assert m["status"] == "completed"
+    branch = read_csv(d / "results/branch.csv")
+    assert min(branch["kappa"]) == 0.1 and max(branch["kappa"]) >= 0.3 and "Lambda" not in branch
+    assert (d / "figures/rms.png").stat().st_size > 0

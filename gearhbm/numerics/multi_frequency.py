@@ -26,6 +26,7 @@ import numpy as np
 
 from gearhbm.errors import ArgumentError, ConvergenceError
 from gearhbm.model.clearance import dead_zone
+from gearhbm.numerics import torus_parameters
 from gearhbm.numerics.torus_basis import TorusBasis
 
 # Two base frequencies closer than this (in units of Lambda) are one base.
@@ -167,15 +168,23 @@ class MultiFrequencyHB:
     ratios : optional float mesh frequency ratios (irrational allowed).
     smoothing : eps of the smoothed dead zone (0: exact). The exact dead zone's kinks can stall the
         corrector at a fold when R_j is small; a small eps (1e-3 b) removes that at an error <= eps/2.
+    parameter : what :meth:`solve`, :meth:`jacobian` and the torus continuation vary: "Lambda"
+        (default), or one of :data:`gearhbm.numerics.torus_parameters.TORUS_PARAMETERS` at the
+        fixed mesh frequency `Lambda`; their "value" argument is then that parameter's value.
+    Lambda : the fixed mesh frequency when `parameter` is not Lambda.
     """
 
     def __init__(self, params, harmonics, time_points, truncation: str = "box", ratios=None,
-                 smoothing: float = 0.0):
+                 smoothing: float = 0.0, parameter: str = "Lambda", Lambda: float | None = None):
         if not (np.isfinite(smoothing) and smoothing >= 0):
             raise ArgumentError("smoothing", smoothing, "a number >= 0 (0 = exact dead zone)")
         self.smoothing = float(smoothing)
         self.params = params
         self.excitation = ex = torus_excitation(params, ratios)
+        self.parameter = torus_parameters.canonical(parameter, ex)
+        if self.parameter != "Lambda" and not (Lambda is not None and np.isfinite(Lambda) and Lambda > 0):
+            raise ArgumentError("Lambda", Lambda, f"a mesh frequency > 0 (fixed while {parameter} is continued)")
+        self.Lambda = None if self.parameter == "Lambda" else float(Lambda)
         d = len(ex.rates)
         R = [harmonics] * d if isinstance(harmonics, (int, np.integer)) else list(harmonics)
         Q = [time_points] * d if isinstance(time_points, (int, np.integer)) else list(time_points)
@@ -220,8 +229,15 @@ class MultiFrequencyHB:
         D_np = basis.derivative_matrix(ex.rates)
         D, D2 = ca.DM(D_np), ca.DM(D_np @ D_np)
         w = basis.coefficient_frequencies(ex.rates)
-        kap = ca.DM(ex.stiffness_samples(basis.angles()))
-        W, C, F = ca.DM(ex.W), ca.DM(ex.C), ca.DM(self.force_coefficients())
+        W = ca.DM(ex.W)
+        p = ca.MX.sym("p")
+        if self.parameter == "Lambda":
+            kap = ca.DM(ex.stiffness_samples(basis.angles()))
+            C, F = ca.DM(ex.C), ca.DM(self.force_coefficients())
+            backlash = [float(v) for v in ex.b]
+        else:       # the same residual with the continued parameter as a symbol
+            C, F, kap, backlash = torus_parameters.symbolic(ex, self.parameter, p, basis.angles(),
+                                                            self.force_coefficients())
         linear = [j is None for j in ex.base_of]
         x = ca.MX.sym("x", self.n)
         lam = ca.MX.sym("Lambda")
@@ -234,7 +250,7 @@ class MultiFrequencyHB:
                 cols.append(z)
                 slopes.append(ca.DM.ones(basis.n_points, 1))
             else:
-                bl = float(ex.b[l])
+                bl = backlash[l]
                 if self.smoothing > 0:
                     e2, lo, hi = self.smoothing**2, z - bl, z + bl
                     cols.append(dead_zone(z, bl, self.smoothing))
@@ -260,21 +276,39 @@ class MultiFrequencyHB:
         Jx = (ca.kron(ca.DM.eye(L), lam**2 * D2) + ca.kron(C, lam * D)
               + ca.kron(W, ca.DM.ones(nc, nc)) * ca.repmat(M, L, 1))
         Jx = Jx * ca.repmat(ca.repmat(s, L, 1), 1, self.n)
+        if self.parameter != "Lambda":
+            return (ca.Function("mf_residual", [x, lam, p], [res]),
+                    ca.Function("mf_jacobian", [x, lam, p], [res, Jx, ca.jacobian(res, p)]))
         return (ca.Function("mf_residual", [x, lam], [res]),
                 ca.Function("mf_jacobian", [x, lam], [res, Jx, dres_dlam]))
 
     # --- evaluation -----------------------------------------------------------------------------
+    def _args(self, value) -> tuple:
+        return (value,) if self.parameter == "Lambda" else (self.Lambda, value)
+
     def residual(self, x, Lambda: float) -> np.ndarray:
-        return np.asarray(self._functions[0](x, Lambda)).ravel()
+        """r(x) at Lambda (or, for another `parameter`, at that parameter's value)."""
+        return np.asarray(self._functions[0](x, *self._args(Lambda))).ravel()
 
     def jacobian(self, x, Lambda: float):
-        """(residual, d r/d x, d r/d Lambda), exact."""
-        r, J, dl = self._functions[1](x, Lambda)
+        """(residual, d r/d x, d r/d Lambda), exact; d r/d parameter for another `parameter`."""
+        r, J, dl = self._functions[1](x, *self._args(Lambda))
         return np.asarray(r).ravel(), np.asarray(J), np.asarray(dl).ravel()
 
-    def static_guess(self) -> np.ndarray:
-        """The loaded static deflection as the mean, no fluctuation (all flanks in contact)."""
-        ex = self.excitation
+    def mesh_frequency(self, value: float) -> float:
+        """Lambda of a point whose continuation value is `value`."""
+        return float(value) if self.parameter == "Lambda" else self.Lambda
+
+    def excitation_at(self, value: float) -> TorusExcitation:
+        """The model's numbers at a continuation value (the Lambda case: the excitation itself)."""
+        if self.parameter == "Lambda":
+            return self.excitation
+        return torus_parameters.excitation_at(self.excitation, self.parameter, value)
+
+    def static_guess(self, value: float | None = None) -> np.ndarray:
+        """The loaded static deflection as the mean, no fluctuation (all flanks in contact), at a
+        continuation value (default: the model's)."""
+        ex = self.excitation if value is None else self.excitation_at(value)
         g = np.linalg.solve(ex.W, ex.f)
         z = g + np.array([0.0 if j is None else np.sign(gi) * bi for gi, bi, j in zip(g, ex.b, ex.base_of)])
         x = np.zeros((self.L, self.nc))
@@ -282,13 +316,14 @@ class MultiFrequencyHB:
         return x.ravel()
 
     def solve(self, Lambda: float, x0=None, tol: float = 1e-10, max_iter: int = 50) -> TorusSolution:
-        """Newton with step halving on the residual norm; raises ConvergenceError when it fails."""
-        x = self.static_guess() if x0 is None else np.array(x0, dtype=float)
+        """Newton with step halving on the residual norm; raises ConvergenceError when it fails.
+        `Lambda` is the value of the continued parameter (Lambda itself by default)."""
+        x = self.static_guess(Lambda if self.parameter != "Lambda" else None) if x0 is None else np.array(x0, dtype=float)
         r, J, _ = self.jacobian(x, Lambda)
         nr = float(np.linalg.norm(r))
         for it in range(1, max_iter + 1):
             if nr <= tol:
-                return TorusSolution(float(Lambda), x, self.basis, self.excitation.rates, nr, it - 1)
+                return self._solution(Lambda, x, nr, it - 1)
             dx = np.linalg.solve(J, -r)
             t = 1.0
             while t > 1e-4:
@@ -299,6 +334,10 @@ class MultiFrequencyHB:
                 t *= 0.5
             x, r, J, nr = x_new, r_new, J_new, float(np.linalg.norm(r_new))
         if nr <= tol:
-            return TorusSolution(float(Lambda), x, self.basis, self.excitation.rates, nr, max_iter)
-        raise ConvergenceError(f"multi-frequency HB did not converge at Lambda = {Lambda:g} "
+            return self._solution(Lambda, x, nr, max_iter)
+        raise ConvergenceError(f"multi-frequency HB did not converge at {self.parameter} = {Lambda:g} "
                                f"(residual {nr:.2e} after {max_iter} iterations)")
+
+    def _solution(self, value, x, nr, nit) -> TorusSolution:
+        meta = {} if self.parameter == "Lambda" else {"parameter": self.parameter, "value": float(value)}
+        return TorusSolution(self.mesh_frequency(value), x, self.basis, self.excitation.rates, nr, nit, meta)

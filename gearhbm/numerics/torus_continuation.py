@@ -26,7 +26,8 @@ MAX_CORRECTION = 2.0       # a corrected point further than this many ds from it
 
 @dataclass
 class TorusBranch:
-    """A traced branch of torus points (rows of `x`, one per Lambda)."""
+    """A traced branch of torus points (rows of `x`, one per value of the continued parameter:
+    ``Lambda`` holds those values, Lambda itself unless ``hb.parameter`` says otherwise)."""
 
     Lambda: np.ndarray
     x: np.ndarray
@@ -43,9 +44,14 @@ class TorusBranch:
         return (f"TorusBranch({len(self)} points, Lambda {lo:.4g}..{hi:.4g}, bases {self.hb.excitation.rates}, "
                 f"status={Status(self.status).value!r})")
 
+    @property
+    def parameter(self) -> str:
+        return self.hb.parameter
+
     def point(self, i: int) -> TorusSolution:
-        ex = self.hb.excitation
-        return TorusSolution(float(self.Lambda[i]), self.x[i], self.hb.basis, ex.rates, 0.0, 0)
+        ex, v = self.hb.excitation, float(self.Lambda[i])
+        meta = {} if self.parameter == "Lambda" else {"parameter": self.parameter, "value": v}
+        return TorusSolution(self.hb.mesh_frequency(v), self.x[i], self.hb.basis, ex.rates, 0.0, 0, meta)
 
     def table(self, n_harmonics: int = 3) -> dict:
         """Columns: Lambda; per coordinate l, p{l}_rms at its own mesh orders (the first
@@ -53,7 +59,7 @@ class TorusBranch:
         stable (1, 0, or -1 undecided), lyapunov_max (the largest exponent; from the monodromy,
         log max|mu| / (q T)), mu_abs_max (monodromy only) and liouville_error."""
         ex = self.hb.excitation
-        cols = {"Lambda": np.asarray(self.Lambda, float)}
+        cols = {self.parameter: np.asarray(self.Lambda, float)}
         pts = [self.point(i) for i in range(len(self))]
         for l, base in enumerate(ex.base_of):
             b = 0 if base is None else base
@@ -110,7 +116,8 @@ def _tangent(hb, x, lam, previous):
 def trace(hb: MultiFrequencyHB, start: float, stop: float, ds: float = 0.01, ds_min: float = 1e-5,
           ds_max: float = 0.05, max_steps: int = 5000, tol: float = 1e-9, x0=None, stability: bool = True,
           callback=None, stability_callback=None, **stability_options) -> TorusBranch:
-    """Trace the torus branch from Lambda = `start` to `stop` (either direction).
+    """Trace the torus branch from Lambda = `start` to `stop` (either direction), or in
+    ``hb.parameter`` at hb's fixed Lambda (start and stop are then values of that parameter).
 
     Parameters
     ----------
@@ -127,9 +134,10 @@ def trace(hb: MultiFrequencyHB, start: float, stop: float, ds: float = 0.01, ds_
     stability_callback : called as stability_callback(done, total, Lambda) after each point of
         the stability pass (it runs after the trace).
     """
+    in_lambda = hb.parameter == "Lambda"
     for name, v in (("start", start), ("stop", stop)):
-        if not (np.isfinite(v) and v > 0):
-            raise ArgumentError(name, v, "a mesh frequency Lambda > 0")
+        if not (np.isfinite(v) and (v > 0 or not in_lambda)):
+            raise ArgumentError(name, v, "a mesh frequency Lambda > 0" if in_lambda else "a finite number")
     if start == stop:
         raise ArgumentError("stop", stop, "!= start")
     if not (0 < ds_min <= ds <= ds_max):
@@ -150,7 +158,7 @@ def trace(hb: MultiFrequencyHB, start: float, stop: float, ds: float = 0.01, ds_
             try:
                 x_new, lam_new, nit = _bordered_newton(hb, y_pred[:-1], y_pred[-1], tangent, y_pred, tol, 8)
                 y_new = np.append(x_new, lam_new)
-                if np.linalg.norm(y_new - y_pred) <= MAX_CORRECTION * ds and lam_new > 0:
+                if np.linalg.norm(y_new - y_pred) <= MAX_CORRECTION * ds and (lam_new > 0 or not in_lambda):
                     break
             except ConvergenceError:
                 pass
@@ -158,7 +166,7 @@ def trace(hb: MultiFrequencyHB, start: float, stop: float, ds: float = 0.01, ds_
             if ds < ds_min:
                 break
         if ds < ds_min:
-            status, message = Status.STEP_TOO_SMALL, f"step below ds_min = {ds_min:g} at Lambda = {lams[-1]:.6g}"
+            status, message = Status.STEP_TOO_SMALL, f"step below ds_min = {ds_min:g} at {hb.parameter} = {lams[-1]:.6g}"
             break
         tangent = _tangent(hb, x_new, lam_new, tangent)
         xs.append(x_new)
@@ -171,12 +179,13 @@ def trace(hb: MultiFrequencyHB, start: float, stop: float, ds: float = 0.01, ds_
             status, message = Status.COMPLETED, ""
             break
         if direction * (start - lam_new) > span:
-            status, message = Status.LEFT_RANGE, f"the branch turned back past start to Lambda = {lam_new:.6g}"
+            status, message = Status.LEFT_RANGE, f"the branch turned back past start to {hb.parameter} = {lam_new:.6g}"
             break
     branch = TorusBranch(np.array(lams), np.array(xs), hb, status, message)
     if stability:
         for i in range(len(branch)):
-            branch.stability.append(torus_point_stability(branch.point(i), hb.excitation, **stability_options))
+            ex = hb.excitation_at(float(branch.Lambda[i]))
+            branch.stability.append(torus_point_stability(branch.point(i), ex, **stability_options))
             if stability_callback is not None:
                 stability_callback(i + 1, len(branch), float(branch.Lambda[i]))
     return branch

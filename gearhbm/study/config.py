@@ -162,8 +162,13 @@ class StudyConfig:
             window = _model_checks(p, self.model)
         if self.hbm.multi_frequency:
             self._check_multi_frequency(p)
-            for key in ("start", "stop"):
-                res.check_lambda(f"continuation.{key}", getattr(self.continuation, key), window)
+            cont = self.continuation
+            if cont.parameter in LAMBDA_NAMES:
+                for key in ("start", "stop"):
+                    res.check_lambda(f"continuation.{key}", getattr(cont, key), window)
+            else:
+                res.check_lambda("continuation.Lambda", cont.Lambda, window)
+                check_parameter_range(p, cont.parameter, cont.start, cont.stop, self.hbm.smoothing > 0)
             return p
         q = p.common_denominator
         needed = p.n_force_harmonics * q * self.hbm.period_multiple
@@ -185,12 +190,19 @@ class StudyConfig:
         """The torus basis of multi-frequency HB, checked without building it (NumPy only)."""
         from gearhbm.numerics.torus_basis import TorusBasis
         from gearhbm.numerics.multi_frequency import COMMENSURATE, torus_excitation
+        from gearhbm.numerics.torus_parameters import ALIASES as TORUS_ALIASES, TORUS_PARAMETERS
         if self.kind != "single":
             raise ConfigError("hbm.method", self.hbm.method, 'period_one in a multi-case or bifurcation study '
                               '(multi_frequency runs single studies)')
-        if self.continuation.parameter not in LAMBDA_NAMES:
-            raise ConfigError("continuation.parameter", self.continuation.parameter,
-                              'Lambda with method = "multi_frequency"')
+        par = self.continuation.parameter
+        if par not in LAMBDA_NAMES:
+            names = TORUS_PARAMETERS + tuple(TORUS_ALIASES)
+            if par not in names:
+                raise ConfigError("continuation.parameter", par,
+                                  f'one of {", ".join(names)} with method = "multi_frequency"')
+            if self.ni is not None:
+                raise ConfigError("ni", self.ni.to_dict(), 'absent when a multi-frequency branch is continued in '
+                                  f"{par} (the NI sweeps and their HB comparison are in Lambda)")
         if self.subharmonics is not None:
             raise ConfigError("subharmonics", self.subharmonics.to_dict(), 'absent with method = "multi_frequency" '
                               "(period-m branches are period-one HB)")

@@ -84,7 +84,8 @@ def _mesh_ratios(name, value, values):
     Key("method", "string", "period_one", '`"period_one"`: HB on the common fundamental of every mesh '
         '(periodic motions). `"multi_frequency"`: HB on one base frequency per distinct mesh frequency '
         "(quasi-periodic motions, incommensurate or large-denominator mesh ratios; "
-        "`gearhbm.numerics.multi_frequency`)", choices=HB_METHODS, omit_default=True),
+        "`gearhbm.numerics.multi_frequency`), continued in Lambda or, at a fixed `continuation.Lambda`, in "
+        "`damping_scale`, `load_scale`, `kappa`, `backlash` or `phase` (no [ni] then)", choices=HB_METHODS, omit_default=True),
     Key("truncation", "string", "box", 'multi-frequency basis: `"box"` abs(k_j) <= R_j, `"diamond"` '
         "sum abs(k_j) / R_j <= 1", choices=TRUNCATIONS, omit_default=True),
     Key("mesh_ratios", "list", None, "multi-frequency HB only: the mesh frequency ratios n_l as numbers "

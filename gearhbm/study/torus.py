@@ -40,8 +40,10 @@ def multi_frequency_hb(cfg) -> MultiFrequencyHB:
     params = build_model(cfg).params
     d = len(torus_excitation(params, h.mesh_ratios).rates)      # one base per distinct mesh frequency
     try:
+        c = cfg.continuation
+        extra = {} if c.parameter in ("Lambda", "Omega") else {"parameter": c.parameter, "Lambda": c.Lambda}
         return MultiFrequencyHB(params, list(h.base_harmonics(d)), list(h.base_time_points(d)), h.truncation,
-                                ratios=h.mesh_ratios, smoothing=h.smoothing)
+                                ratios=h.mesh_ratios, smoothing=h.smoothing, **extra)
     except ArgumentError as err:
         raise in_section(err, "hbm", ("harmonics", "time_points", "truncation", "mesh_ratios")) from None
 
@@ -50,14 +52,15 @@ def run_branch(ctx) -> Outcome:
     cfg, sub = ctx.cfg, ctx.sub
     c, o = cfg.continuation, cfg.continuation.make_options()
     hb = multi_frequency_hb(cfg)
-    bar = Progress("hbm (multi-frequency)", "Lambda", c.start, c.stop, enabled=None if ctx.progress else False)
+    name = "Lambda" if hb.parameter == "Lambda" else c.parameter     # the column, as the study names it
+    bar = Progress("hbm (multi-frequency)", name, c.start, c.stop, enabled=None if ctx.progress else False)
     bars = [bar]
 
     def on_stability(done, total, lam):
         # the stability pass runs after the trace: its own progress line, so a long pass is not silent
         if len(bars) == 1:
             bar.close()
-            bars.append(Progress("hbm stability", "Lambda", total=total, enabled=None if ctx.progress else False))
+            bars.append(Progress("hbm stability", name, total=total, enabled=None if ctx.progress else False))
         bars[-1].sweep_callback(done, total, lam)
     try:
         branch = trace(hb, c.start, c.stop, ds=o.ds, ds_min=o.ds_min, ds_max=o.ds_max, max_steps=o.max_steps,
@@ -67,19 +70,20 @@ def run_branch(ctx) -> Outcome:
     finally:
         bars[-1].close()        # the trace's bar is closed when the stability pass starts
     res = ctx.directory / sub
-    table = {"branch": np.zeros(len(branch), dtype=int), **branch.table(cfg.hbm.rms_harmonics)}
+    table = {"branch": np.zeros(len(branch), dtype=int),
+             **{name if k == hb.parameter else k: v for k, v in branch.table(cfg.hbm.rms_harmonics).items()}}
     if "stable" not in table:
         table["stable"] = np.full(len(branch), -1)
     write_csv(res / "branch.csv", table)
     lam = branch.Lambda
     turns = [i for i in range(1, len(lam) - 1) if (lam[i] - lam[i - 1]) * (lam[i + 1] - lam[i]) < 0]
     L = hb.L
-    rows = [{"kind": "fold", "Lambda": lam[i], **{f"p{l + 1}_rms": table[f"p{l + 1}_rms"][i] for l in range(L)},
+    rows = [{"kind": "fold", name: lam[i], **{f"p{l + 1}_rms": table[f"p{l + 1}_rms"][i] for l in range(L)},
              "multiplier_re": "", "multiplier_im": "", "index": i, "located": 0} for i in turns]
-    header = ["kind", "Lambda"] + [f"p{l + 1}_rms" for l in range(L)] + ["multiplier_re", "multiplier_im",
-                                                                         "index", "located"]
+    header = ["kind", name] + [f"p{l + 1}_rms" for l in range(L)] + ["multiplier_re", "multiplier_im",
+                                                                     "index", "located"]
     write_rows_csv(res / "special_points.csv", rows, header=header)
-    atomic_write_bytes(res / "branch.npz", npz_bytes({"Lambda": lam, "x": branch.x, "orders": hb.basis.orders,
+    atomic_write_bytes(res / "branch.npz", npz_bytes({name: lam, "x": branch.x, "orders": hb.basis.orders,
                                                       "rates": np.asarray(hb.excitation.rates)}))
     write_json(res / "branch.json", {"method": "multi_frequency", "status": str(Status(branch.status).value),
                                      "message": branch.message, "harmonics": list(hb.basis.R),
