@@ -326,13 +326,14 @@ class MultiFrequencyHB:
                 return self._solution(Lambda, x, nr, it - 1)
             dx = np.linalg.solve(J, -r)
             t = 1.0
-            while t > 1e-4:
+            while t > 1e-4:       # the line search needs residuals only: a Jacobian is n x n
                 x_new = x + t * dx
-                r_new, J_new, _ = self.jacobian(x_new, Lambda)
+                r_new = self.residual(x_new, Lambda)
                 if np.linalg.norm(r_new) < (1 - 0.25 * t) * nr or np.linalg.norm(r_new) <= tol:
                     break
                 t *= 0.5
-            x, r, J, nr = x_new, r_new, J_new, float(np.linalg.norm(r_new))
+            r, J, _ = self.jacobian(x_new, Lambda)
+            x, nr = x_new, float(np.linalg.norm(r))
         if nr <= tol:
             return self._solution(Lambda, x, nr, max_iter)
         raise ConvergenceError(f"multi-frequency HB did not converge at {self.parameter} = {Lambda:g} "
