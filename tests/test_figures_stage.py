@@ -80,10 +80,12 @@ def test_period2_figure_from_tables_equals_the_one_from_branches(tmp_path):
                                               statuses={0: "completed", 1: "step_too_small"}, **kw)
     labels = [t.get_text() for lg in from_tables.legends for t in lg.get_texts()]
     assert "branch ended early" in labels and "HBM period 4" in labels
-    np.testing.assert_array_equal(pixels(from_tables), pixels(from_branches))
+    # the same figure: the tables hold the branches' values to the last digits, which may only
+    # move the antialiasing of a line by a level (axes at fractions of a pixel)
+    np.testing.assert_allclose(pixels(from_tables), pixels(from_branches), rtol=0, atol=1.5 / 255)
     # without the statuses the cross of period 4 is missing: the statuses are what draws it
-    assert not np.array_equal(pixels(plotting.figure_subharmonic(p1, table, period_special=special, **kw)),
-                              pixels(from_branches))
+    assert not np.allclose(pixels(plotting.figure_subharmonic(p1, table, period_special=special, **kw)),
+                           pixels(from_branches), rtol=0, atol=1.5 / 255)
 
 
 def test_subharmonics_stage_declares_no_figure_and_figures_stage_reads_its_tables():

@@ -98,7 +98,5 @@ def figure_bifurcation(periods, points, panels=(), y: str = "p1", title: str = "
             plot_poincare_branches(overlay, ax, y=y)
             ax.set_ylim(*ylim)     # the NI points set the scale; branches outside it are clipped
         ax.set_xlim(lo, hi)
-    finish_panels(fig, axes, None, ylim0=False)
-    if title:
-        fig.suptitle(title, fontsize=9)
+    finish_panels(fig, axes, None, ylim0=False, title=title)
     return fig

@@ -201,9 +201,7 @@ def figure_panels(ys, branch=None, special=None, sweeps=(), parameter: str = "La
                       rms_harmonics=rms_harmonics, labels=(k == 0), max_markers=max_markers, status=status)
     if parameter in ("Lambda", "Omega"):
         add_top_axis(axes[0], top_axis)
-    finish_panels(fig, axes, xlim, ylim0)
-    if title:
-        fig.suptitle(title, fontsize=9)
+    finish_panels(fig, axes, xlim, ylim0, title=title)
     return fig
 
 

@@ -7,7 +7,7 @@ from matplotlib.lines import Line2D
 
 from gearhbm.plotting.branches import plot_branch, plot_sweep
 from gearhbm.plotting.labels import axis_label
-from gearhbm.plotting.layout import add_top_axis, current_axes, figure_legend, finish_panels, new_figure
+from gearhbm.plotting.layout import add_top_axis, current_axes, finish_panels, new_figure
 from gearhbm.plotting.styles import (
     CONTACT_STYLE, ENDED_EARLY_STYLE, NI_COLOR, NI_STYLE, NOT_PERIOD1_COLOR, STABLE_STYLE, UNSTABLE_STYLE,
     case_color, ended_early)
@@ -96,10 +96,8 @@ def figure_cases(ys, families, parameter: str = "Lambda", rms_harmonics: int = 3
         ax.set_ylabel(axis_label(y, words=True))
     if parameter in ("Lambda", "Omega"):
         add_top_axis(axes[0], top_axis)
-    finish_panels(fig, axes, xlim, ylim0, legend=False)
-    figure_legend(fig, case_legend_handles(families, shown if contact else set()))
-    if title:
-        fig.suptitle(title, fontsize=9)
+    finish_panels(fig, axes, xlim, ylim0, title=title,
+                  handles=case_legend_handles(families, shown if contact else set()))
     return fig
 
 

@@ -1,4 +1,9 @@
-"""Figures on the Agg canvas (no pyplot state): panels, their finish, legends that fit, bytes out."""
+"""Figures on the Agg canvas (no pyplot state): panels, their finish, legends that fit, bytes out.
+
+No layout engine: :func:`finish_panels` places the panels once from the text around them
+(:mod:`gearhbm.plotting.margins`), so ``savefig`` draws each figure exactly once. A figure changed
+after it was finished can still be laid out by matplotlib: ``fig.set_layout_engine("constrained")``.
+"""
 from __future__ import annotations
 
 import io
@@ -7,6 +12,8 @@ import matplotlib
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from gearhbm.plotting.margins import LETTER_SIZE, arrange_stack
+
 # Legends below the panels keep this fraction of the figure's width free at either edge: text
 # widths do not scale exactly with the dpi (hinting), and a legend measured at the figure's dpi
 # must still fit when it is saved at another one.
@@ -14,16 +21,16 @@ LEGEND_MARGIN = 0.04
 
 
 def new_figure(n_panels: int = 1, width: float = 6.0, height: float = 2.6) -> tuple[Figure, list]:
-    """A constrained-layout Figure on its own Agg canvas with `n_panels` axes stacked vertically."""
-    fig = Figure(figsize=(width, height * n_panels), layout="constrained")
+    """A Figure on its own Agg canvas with `n_panels` axes stacked vertically (placed by finish_panels)."""
+    fig = Figure(figsize=(width, height * n_panels), layout=None)
     FigureCanvasAgg(fig)
     axes = fig.subplots(n_panels, 1, squeeze=False)[:, 0]
     return fig, list(axes)
 
 
 def single_axes(width: float, height: float) -> tuple[Figure, object]:
-    """A constrained-layout Figure on its own Agg canvas with one axes (maps, charts)."""
-    fig = Figure(figsize=(width, height), layout="constrained")
+    """A Figure on its own Agg canvas with one axes (maps, charts; placed by margins.arrange_single)."""
+    fig = Figure(figsize=(width, height), layout=None)
     FigureCanvasAgg(fig)
     return fig, fig.add_subplot(1, 1, 1)
 
@@ -51,8 +58,8 @@ def figure_legend(fig: Figure, handles, labels=None, max_columns: int = 4, fonts
     renderer = fig.canvas.get_renderer() if hasattr(fig.canvas, "get_renderer") else None
     room = fig.bbox.width * (1 - 2 * LEGEND_MARGIN)
     for ncol in range(min(max_columns, len(handles)), 0, -1):
-        legend = fig.legend(handles, labels, loc="outside lower center", ncol=ncol, fontsize=fontsize,
-                            frameon=False)
+        legend = fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=fontsize,
+                            frameon=False, borderaxespad=0.0)
         if renderer is None or ncol == 1 or legend.get_window_extent(renderer).width <= room:
             return legend
         legend.remove()
@@ -67,19 +74,27 @@ def unique_handles(ax) -> tuple[list, list]:
 
 
 def finish_panels(fig: Figure, axes, xlim=None, ylim0: bool = True, legend: bool = True,
-                  max_columns: int = 4):
-    """Panel letters (a), (b), ..., limits, inward ticks and one legend for the whole figure
-    (taken from the first panel, which is the one drawn with labels)."""
+                  max_columns: int = 4, title: str = "", handles=None):
+    """Panel letters (a), (b), ..., limits, inward ticks, one legend for the whole figure and the
+    figure title, then the panels' place (:func:`gearhbm.plotting.margins.arrange_stack`).
+
+    legend : a legend below the panels, of `handles` (default: those of the first panel, which
+        is the one drawn with labels)
+    title : figure title above the panels
+    """
     for k, ax in enumerate(axes):
         if len(axes) > 1:
-            ax.set_title(f"({chr(ord('a') + k)})", loc="left", fontsize=10)
+            ax.set_title(f"({chr(ord('a') + k)})", loc="left", fontsize=LETTER_SIZE)
         if xlim is not None:
             ax.set_xlim(*xlim)
         if ylim0:
             ax.set_ylim(bottom=0)
         ax.tick_params(direction="in", top=True, right=True)
+    box = None
     if legend:
-        figure_legend(fig, *unique_handles(axes[0]), max_columns=max_columns)
+        entries = (list(handles), None) if handles is not None else unique_handles(axes[0])
+        box = figure_legend(fig, *entries, max_columns=max_columns)
+    arrange_stack(fig, axes, title=title, legend=box)
 
 
 def figure_bytes(fig: Figure, format: str = "png", dpi: int = 150) -> bytes:

@@ -8,6 +8,7 @@ from matplotlib.figure import Figure
 
 from gearhbm.plotting.labels import axis_label
 from gearhbm.plotting.layout import single_axes
+from gearhbm.plotting.margins import arrange_single
 
 FAILED_COLOR = "0.85"        # cells of cases that failed or whose branch ended early
 STABLE_COUNT_COLORS = ("tab:red", "white", "tab:blue")    # none, one, two or more stable solutions
@@ -34,17 +35,19 @@ def figure_heat_map(xs, ys, Z, x_label: str, y_label: str, value_label: str, des
     cmap = matplotlib.colormaps["viridis"].with_extremes(bad=FAILED_COLOR)
     mesh = ax.pcolormesh(cell_edges(np.asarray(xs, float)), cell_edges(np.asarray(ys, float)),
                          np.ma.masked_invalid(Z), cmap=cmap, shading="flat")
-    fig.colorbar(mesh, ax=ax, label=value_label)
+    cax = fig.add_axes((0.9, 0.1, 0.03, 0.8))        # placed by arrange_single
+    fig.colorbar(mesh, cax=cax, label=value_label)
     ax.set_xlabel(x_label)
     ax.set_ylabel(y_label)
     if design is not None:
         mark_design(ax, *design)
+    footnote = None
     if np.isnan(Z).any():
-        # Under the x label, where the layout keeps room for it (a figure-level text would not be).
-        fig.supxlabel("grey: case failed or its branch ended early (see summary.csv)", fontsize=6, x=0.02,
-                      ha="left")
+        footnote = fig.supxlabel("grey: case failed or its branch ended early (see summary.csv)", fontsize=6,
+                                 x=0.02, ha="left")
     if title:
         ax.set_title(title, fontsize=9)
+    arrange_single(fig, ax, cax, footnote=footnote)
     return fig
 
 
@@ -56,8 +59,10 @@ def figure_stability_chart(lam, values, counts, y_label: str, design_y=None, tit
     norm = BoundaryNorm([-0.5, 0.5, 1.5, 2.5], cmap.N)
     mesh = ax.pcolormesh(cell_edges(np.asarray(lam, float)), cell_edges(np.asarray(values, float)),
                          np.minimum(counts, 2), cmap=cmap, norm=norm, shading="flat")
-    bar = fig.colorbar(mesh, ax=ax, ticks=[0, 1, 2])
-    bar.ax.set_yticklabels(["none\n(unstable)", "one", "2+\n(coexisting)"], fontsize=7)
+    cax = fig.add_axes((0.9, 0.1, 0.03, 0.8))        # placed by arrange_single
+    bar = fig.colorbar(mesh, cax=cax)
+    bar.set_ticks([0, 1, 2], labels=["none\n(unstable)", "one", "2+\n(coexisting)"])
+    bar.ax.tick_params(labelsize=7)
     bar.set_label("stable period-1 solutions")
     ax.set_xlabel(axis_label(parameter, words=True))
     ax.set_ylabel(y_label)
@@ -67,4 +72,5 @@ def figure_stability_chart(lam, values, counts, y_label: str, design_y=None, tit
         ax.legend(loc="upper left", fontsize=7, framealpha=0.85)
     if title:
         ax.set_title(title, fontsize=9)
+    arrange_single(fig, ax, cax)
     return fig
