@@ -8,7 +8,8 @@ Everything a study or a user draws is re-exported here: ``from gearhbm import pl
   canvas, panel finish, legends that fit, ``figure_bytes``;
 - ``branches``: one case (Figs. 2-5); ``cases``: several cases (Figs. 6-11);
   ``bifurcation``: Poincare diagrams (Fig. 12); ``subharmonic``: period-m branches;
-  ``maps``: heat maps and stability charts of grid studies.
+  ``maps``: heat maps and stability charts of grid studies; ``optimization``: the response
+  before and after an optimization and its grid reference; ``margins``: where the axes go.
 """
 from gearhbm.plotting.bifurcation import figure_bifurcation, plot_bifurcation, plot_poincare_branches
 from gearhbm.plotting.branches import (
@@ -19,6 +20,7 @@ from gearhbm.plotting.labels import axis_label, parameter_label, period_label, q
 from gearhbm.plotting.layout import (
     current_axes, figure_bytes, figure_legend, finish_panels, new_figure, single_axes)
 from gearhbm.plotting.maps import figure_heat_map, figure_stability_chart
+from gearhbm.plotting.optimization import figure_before_after, figure_grid_objective
 from gearhbm.plotting.styles import (
     CASE_COLORS, ENDED_EARLY_STYLE, SPECIAL_STYLE, STABLE_STYLE, UNSTABLE_STYLE, ended_early)
 from gearhbm.plotting.subharmonic import figure_subharmonic, plot_ni_periods, plot_period_branch, split_branches
@@ -37,9 +39,11 @@ __all__ = [
     "columns",
     "current_axes",
     "ended_early",
+    "figure_before_after",
     "figure_bifurcation",
     "figure_bytes",
     "figure_cases",
+    "figure_grid_objective",
     "figure_harmonics",
     "figure_heat_map",
     "figure_legend",

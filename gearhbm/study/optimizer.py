@@ -16,6 +16,7 @@ from gearhbm.study.optimization_schema import TRIED, load_optimization
 RESULT_FILES = ("results/designs_tried.csv", "results/response_before_after.csv", "results/grid.csv",
                 "results/summary.json")
 FIGURE_FILES = ("figures/before_after.png", "figures/grid_objective.png")
+FIGURE_DPI = 120
 
 
 class OptimizationConfig:
@@ -234,56 +235,21 @@ def optimize_study(study, directory: Path, force: bool = False, progress: bool =
 
 def draw_optimization_figures(directory: Path, study) -> list[str]:
     """figures/before_after.png (and grid_objective.png) from the stored results."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from io import BytesIO
+    from gearhbm import plotting      # matplotlib only when drawing (`gearhbm check` stays light)
     directory = Path(directory)
     cols = read_csv(directory / "results/response_before_after.csv")
-    n = len(next(iter(cols.values()))) if cols else 0
-    resp = [{k: cols[k][i] for k in cols} for i in range(n)]
     summary = json.loads((directory / "results/summary.json").read_text(encoding="utf-8"))
-    L = 2 if any("p2_rms" in r for r in resp) else 1
-    fig, axes = plt.subplots(L, 1, figsize=(6.5, 2.6 * L), sharex=True, squeeze=False)
-    lo, hi = study.objective.band
-    for i in range(L):
-        ax = axes[i, 0]
-        for label, color in (("baseline", "0.45"), ("optimum", "C3")):
-            h = [r for r in resp if r["design"] == label and r["source"] == "hbm"]
-            lam = np.array([r["Lambda"] for r in h])
-            y = np.array([r[f"p{i + 1}_rms"] for r in h])
-            st = np.array([r["stable"] for r in h]) == 1
-            ax.plot(lam, np.where(st, y, np.nan), color=color, lw=2, label=f"{label} (HBM stable)")
-            ax.plot(lam, np.where(~st, y, np.nan), color=color, lw=0.7, ls="--")
-            up = [r for r in resp if r["design"] == label and r["source"] == "ni_up"]
-            ax.plot([r["Lambda"] for r in up], [r[f"p{i + 1}_rms"] for r in up], "s", ms=2.5,
-                    mfc="none", color=color, label=f"{label} (NI up)")
-        ax.axvspan(lo, hi, color="C0", alpha=0.06)
-        ax.set_ylabel(f"$p_{i + 1}^{{(rms)}}$")
-    axes[0, 0].legend(fontsize=7, ncol=2)
-    axes[-1, 0].set_xlabel(r"$\Lambda$")
     opt = summary["optimum"]
-    axes[0, 0].set_title(f"verified peak {summary['baseline']['verified_objective']:.4f} -> "
-                         f"{opt['verified_objective']:.4f}", fontsize=9)
-    buf = BytesIO()
-    fig.tight_layout()
-    fig.savefig(buf, format="png", dpi=120)
-    plt.close(fig)
-    atomic_write_bytes(directory / "figures/before_after.png", buf.getvalue())
+    title = (f"verified peak {summary['baseline']['verified_objective']:.4f} -> "
+             f"{opt['verified_objective']:.4f}")
+    fig = plotting.figure_before_after(cols, study.objective.band, title=title)
+    atomic_write_bytes(directory / "figures/before_after.png", plotting.figure_bytes(fig, "png", FIGURE_DPI))
     if study.grid is not None and (directory / "results/grid.csv").is_file():
         g = read_csv(directory / "results/grid.csv")
         name = study.grid[0]
-        fig, ax = plt.subplots(figsize=(6, 3))
-        ax.plot(g[name], g["objective"], "o-", ms=3, label="grid (exact continuation)")
-        ax.plot([opt[name]], [opt["verified_objective"]], "r*", ms=12, label="optimizer (verified)")
-        ax.set_xlabel(name)
-        ax.set_ylabel("verified peak rms")
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        buf = BytesIO()
-        fig.savefig(buf, format="png", dpi=120)
-        plt.close(fig)
-        atomic_write_bytes(directory / "figures/grid_objective.png", buf.getvalue())
+        fig = plotting.figure_grid_objective(g[name], g["objective"], name,
+                                             optimum=(opt[name], opt["verified_objective"]))
+        atomic_write_bytes(directory / "figures/grid_objective.png", plotting.figure_bytes(fig, "png", FIGURE_DPI))
     return [p for p in FIGURE_FILES if (directory / p).is_file()]
 
 
