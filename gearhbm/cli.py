@@ -315,8 +315,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("directory", help="study folder holding study.toml")
     # a metavar, so that building the parser does not list the choices (help and errors still do)
     r.add_argument("--only", choices=StageChoices(), metavar="STAGE",
-                   help="run only this stage group, one of %(choices)s (and redraw the figures)")
-    r.add_argument("--force", action="store_true", help="recompute even up-to-date stages")
+                   help="run only this stage group, one of %(choices)s (the figures are redrawn "
+                        "when what they draw changed)")
+    r.add_argument("--force", action="store_true",
+                   help="recompute even up-to-date stages (with --only: that group; --only figures "
+                        "--force redraws every figure)")
     r.add_argument("--quiet", action="store_true", help="no progress or summary output")
     r.add_argument("--jobs", "-j", type=int, default=1,
                    help="worker processes for the cases of a multi-case or bifurcation study (default 1)")

@@ -78,10 +78,12 @@ def run_study(directory, only: str | None = None, force: bool = False, progress:
     directory : path
         The study folder.
     only : str, optional
-        Run only that stage group (``gearhbm run --only``; the figures are redrawn too); the
-        results of the other stages stay as they are.
+        Run only that stage group (``gearhbm run --only``); the results of the other stages stay
+        as they are. The figures follow: they are redrawn when what they draw changed.
     force : bool
-        Recompute stages even when they are up to date.
+        Recompute stages even when they are up to date: every stage, or with `only` that group
+        (``only="figures"`` redraws every figure; with another group the figures are redrawn
+        only when its results changed).
     progress : bool
         Progress line (on a terminal) and one status line per stage on stderr.
     on_failure : {"record", "raise"}
@@ -173,7 +175,7 @@ def _run_locked(cfg, directory, stages_planned, only, force, progress, on_failur
                     stage.on_task(ctx, None)
                     writer.save()
                 else:
-                    failed += _run_stage(stage, ctx, old_stages, writer, force)
+                    failed += _run_stage(stage, ctx, old_stages, writer, forced(stage, only, force))
             INTERRUPTS.disarm()
     except KeyboardInterrupt:
         INTERRUPTS.disarm()
@@ -197,6 +199,13 @@ def _run_locked(cfg, directory, stages_planned, only, force, progress, on_failur
     if failed and on_failure == "raise":
         raise StudyError(f"stage(s) {', '.join(failed)} failed (see {directory / MANIFEST})", manifest)
     return manifest
+
+
+def forced(stage, only: str | None, force: bool) -> bool:
+    """Whether `force` applies to `stage`: to every stage of a full run and to the group `only`
+    names; a stage that only draws and follows an ``--only`` of another group is redrawn when
+    what it draws changed (its inputs' digests are in its hash), like any up-to-date stage."""
+    return force and (only is None or not stage.draws or stage.only == only)
 
 
 def _finish_time_limit(writer, stages, old_stages, limit, wall_time_s, progress) -> dict:
