@@ -11,7 +11,7 @@ touched): a copy of studies/fig02_frequency_response (the Fig. 2 branch) and a s
   GEARHBM_CACHE_DIR (a fresh temporary folder), then again with the same, now warm, folder;
 - the process again with an empty cache and GEARHBM_COMPILE=eager (every Floquet function
   compiled at once, as a long branch would), then warm with all of them cached;
-- the in-process branch time: the hbm stage's wall time (from the manifest) of a second run in
+- the in-process branch time: the hbm stage's wall time (from timing.json) of a second run in
   one process whose functions are all built (and, from the full cache, compiled) already;
 
 and prints the ratios of issue 13: warm <= import + 3 x branch + 0.5 s, empty <= 3 x warm,
@@ -63,7 +63,8 @@ t0 = time.perf_counter()
 main(["run", study, "--only", "hbm", "--force", "--quiet"])
 total = time.perf_counter() - t0
 m = json.load(open(study + "/manifest.json"))
-print(json.dumps({"hbm": m["stages"]["hbm"]["wall_time_s"], "run": total,
+t = json.load(open(study + "/timing.json"))          # wall times live here, not in the manifest
+print(json.dumps({"hbm": t["stages"]["hbm"]["wall_time_s"], "run": total,
                   "points": m["stages"]["hbm"]["info"].get("points")}))
 """
 
@@ -79,9 +80,10 @@ def timed(cmd, env) -> float:
 
 
 def stage_seconds(study: Path) -> dict:
-    m = json.loads((study / "manifest.json").read_text())
-    return {k: v.get("wall_time_s") for k, v in m["stages"].items() if v.get("status") == "completed"
-            and k in ("hbm", "figures")}
+    """Wall times of this run's hbm and figures stages (timing.json; a skipped stage is absent)."""
+    t = json.loads((study / "timing.json").read_text())
+    return {k: v["wall_time_s"] for k, v in t["stages"].items()
+            if k in ("hbm", "figures") and v.get("run") == "completed" and "wall_time_s" in v}
 
 
 def bench(name: str, study: Path, work: Path, repeat: int) -> dict:
