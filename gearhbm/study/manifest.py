@@ -17,10 +17,12 @@ declares; any other path is ignored with a warning, never read and never deleted
 from __future__ import annotations
 
 import datetime
+import importlib.metadata
 import json
 import os
 import platform
 import subprocess
+import sys
 import warnings
 from fnmatch import fnmatchcase
 from pathlib import Path, PurePosixPath
@@ -64,10 +66,21 @@ def _git(*args, cwd) -> str | None:
     return out.stdout.strip() if out.returncode == 0 else None
 
 
+def package_version(name: str) -> str | None:
+    """Version of an installed package without importing it (matplotlib alone takes ~0.15 s to
+    import, and a run that draws nothing has no other use for it)."""
+    module = sys.modules.get(name)
+    if module is not None and hasattr(module, "__version__"):
+        return module.__version__
+    try:
+        return importlib.metadata.version(name)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
 def environment() -> dict:
     """Versions and platform for the manifest (git commit of the gearhbm source tree if any)."""
     import casadi
-    import matplotlib
     src = Path(__file__).resolve().parent
     commit = _git("rev-parse", "HEAD", cwd=src)
     dirty = None
@@ -81,7 +94,7 @@ def environment() -> dict:
         "python": platform.python_version(),
         "numpy": np.__version__,
         "casadi": casadi.__version__,
-        "matplotlib": matplotlib.__version__,
+        "matplotlib": package_version("matplotlib"),
         "platform": platform.platform(),
         "machine": platform.machine(),
         "cpu_count": os.cpu_count(),
