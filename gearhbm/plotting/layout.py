@@ -14,6 +14,24 @@ from matplotlib.figure import Figure
 
 from gearhbm.plotting.margins import LETTER_SIZE, arrange_stack
 
+class SharedParserCanvas(FigureCanvasAgg):
+    """The Agg canvas, whose renderers all use one mathtext parser.
+
+    matplotlib gives every renderer a parser of its own, and a parse cache with it, so each
+    figure parsed every label again ("mesh frequency $\\Lambda$", "$A_1^{(1)}$": about a tenth of a
+    study figure's time); a parse depends only on the text, dpi and font, so one cache serves all.
+    """
+
+    parser = None
+
+    def get_renderer(self):
+        renderer = super().get_renderer()
+        if SharedParserCanvas.parser is None:
+            SharedParserCanvas.parser = renderer.mathtext_parser
+        renderer.mathtext_parser = SharedParserCanvas.parser
+        return renderer
+
+
 # Legends below the panels keep this fraction of the figure's width free at either edge: text
 # widths do not scale exactly with the dpi (hinting), and a legend measured at the figure's dpi
 # must still fit when it is saved at another one.
@@ -23,7 +41,7 @@ LEGEND_MARGIN = 0.04
 def new_figure(n_panels: int = 1, width: float = 6.0, height: float = 2.6) -> tuple[Figure, list]:
     """A Figure on its own Agg canvas with `n_panels` axes stacked vertically (placed by finish_panels)."""
     fig = Figure(figsize=(width, height * n_panels), layout=None)
-    FigureCanvasAgg(fig)
+    SharedParserCanvas(fig)
     axes = fig.subplots(n_panels, 1, squeeze=False)[:, 0]
     return fig, list(axes)
 
@@ -31,7 +49,7 @@ def new_figure(n_panels: int = 1, width: float = 6.0, height: float = 2.6) -> tu
 def single_axes(width: float, height: float) -> tuple[Figure, object]:
     """A Figure on its own Agg canvas with one axes (maps, charts; placed by margins.arrange_single)."""
     fig = Figure(figsize=(width, height), layout=None)
-    FigureCanvasAgg(fig)
+    SharedParserCanvas(fig)
     return fig, fig.add_subplot(1, 1, 1)
 
 
