@@ -30,7 +30,7 @@ from gearhbm.study.optimization_schema import is_optimization_study
 from gearhbm.study.schema import check_value
 from gearhbm.study.sections import RunSection
 from gearhbm.study.optimizer import load_optimization_config
-from gearhbm.study.stages.base import Context, describe_info
+from gearhbm.study.stages.base import Context, collection_paused, describe_info
 from gearhbm.study.stages.optimize import legacy_stages
 from gearhbm.study.stages.registry import REGISTRY, configured, plan, stages_of
 
@@ -267,7 +267,8 @@ def _run_stage(stage, ctx, old_stages, writer, force) -> list[str]:
     t0 = time.perf_counter()
     ctx.inputs = inputs
     try:
-        out = stage.run(ctx)
+        with collection_paused(stage.draws):
+            out = stage.run(ctx)
     except KeyboardInterrupt:
         entry.update(status=Status.INTERRUPTED, error="KeyboardInterrupt")
         raise

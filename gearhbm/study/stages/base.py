@@ -8,6 +8,8 @@ process (``run``) or as tasks for the executor (``tasks``).
 """
 from __future__ import annotations
 
+import contextlib
+import gc
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,6 +19,24 @@ from gearhbm.io import sha256_text
 from gearhbm.results.status import Status
 
 RESULTS, FIGURES = "results", "figures"
+
+
+@contextlib.contextmanager
+def collection_paused(paused: bool = True):
+    """Python's cyclic garbage collector off inside the block (when `paused`), as it was after.
+
+    A stage that only draws creates tens of thousands of matplotlib artists, all in reference
+    cycles; the collections they trigger scan every one of them again and again (5-15 % of a
+    figure's time, and pauses of 0.1 s). The figures are collected after the stage.
+    """
+    was_enabled = gc.isenabled()
+    if paused:
+        gc.disable()
+    try:
+        yield
+    finally:
+        if paused and was_enabled:
+            gc.enable()
 
 
 @dataclass
