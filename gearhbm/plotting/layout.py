@@ -12,7 +12,7 @@ import matplotlib
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from gearhbm.plotting.margins import LETTER_SIZE, arrange_stack
+from gearhbm.plotting.margins import LETTER_SIZE, arrange_stack, legend_width
 
 class SharedParserCanvas(FigureCanvasAgg):
     """The Agg canvas, whose renderers all use one mathtext parser.
@@ -75,7 +75,13 @@ def figure_legend(fig: Figure, handles, labels=None, max_columns: int = 4, fonts
         return None
     renderer = fig.canvas.get_renderer() if hasattr(fig.canvas, "get_renderer") else None
     room = fig.bbox.width * (1 - 2 * LEGEND_MARGIN)
-    for ncol in range(min(max_columns, len(handles)), 0, -1):
+    ncol = min(max_columns, len(handles))
+    if renderer is not None:
+        # the widest column count the text widths allow (cheap), then one legend, measured once
+        room_pt = room * 72.0 / fig.dpi
+        while ncol > 1 and legend_width(renderer, [str(t) for t in labels], ncol, fontsize) > room_pt:
+            ncol -= 1
+    for ncol in range(ncol, 0, -1):
         legend = fig.legend(handles, labels, loc="lower center", ncol=ncol, fontsize=fontsize,
                             frameon=False, borderaxespad=0.0)
         if renderer is None or ncol == 1 or legend.get_window_extent(renderer).width <= room:

@@ -38,13 +38,28 @@ def font_points(size) -> float:
 
 def text_width(renderer, text: str, size) -> float:
     """Width in points of `text` (plain or mathtext, one line or several) at font size `size`."""
-    prop = FontProperties(size=size)
-    widest = 0.0
-    for line in str(text).split("\n"):
-        if line:
-            w, _, _ = renderer.get_text_width_height_descent(line, prop, ismath=cbook.is_math_text(line))
-            widest = max(widest, w)
-    return widest * 72.0 / renderer.dpi
+    return max((line_width(renderer, line, font_points(size)) for line in str(text).split("\n") if line),
+               default=0.0)
+
+
+# Widths by (line, points, dpi): tick labels repeat from panel to panel and figure to figure, and
+# laying out a line is most of what measuring costs. The width depends on the font and the dpi
+# only, not on the renderer (which is not kept).
+LINE_WIDTHS: dict = {}
+MAX_CACHED = 4096
+
+
+def line_width(renderer, line: str, points: float) -> float:
+    """Width in points of one line of text at `points` (as drawn at the renderer's dpi)."""
+    key = (line, points, renderer.dpi)
+    width = LINE_WIDTHS.get(key)
+    if width is None:
+        w, _, _ = renderer.get_text_width_height_descent(line, FontProperties(size=points),
+                                                         ismath=cbook.is_math_text(line))
+        width = w * 72.0 / renderer.dpi
+        if len(LINE_WIDTHS) < MAX_CACHED:
+            LINE_WIDTHS[key] = width
+    return width
 
 
 def text_height(text: str, size) -> float:
@@ -201,7 +216,7 @@ def arrange_stack(fig, axes, title: str = "", title_size: float = 9, legend=None
     renderer = fig.canvas.get_renderer()
     W, H = fig.get_size_inches() * 72.0
     left_pt = max(left_offset(renderer, ax) for ax in axes)
-    x0 = PAD + max(left(renderer, ax) - left_offset(renderer, ax) for ax in axes) + left_pt
+    x0 = PAD + max(text_height(ax.get_ylabel(), ax.yaxis.label.get_fontsize()) for ax in axes) + left_pt
     x1 = W - PAD - max(right_overhang(renderer, axes), 0.0)
     top = PAD + suptitle_height(title, title_size) + above(axes[0])
     bottom = PAD + below(axes[-1])
@@ -249,3 +264,14 @@ def arrange_single(fig, ax, cax=None, footnote=None) -> None:
         if cax.yaxis.get_label_text():
             cax.yaxis.set_label_coords(1.0, 0.5, transform=offset_copy(cax.transAxes, fig=fig, x=bar_text + LABEL_PAD,
                                                                        units="points"))
+
+
+def legend_width(renderer, labels, ncol: int, fontsize: float) -> float:
+    """Width in points of a frameless legend of `labels` in `ncol` columns (filled column by
+    column, as matplotlib does), from matplotlib's default handle length and paddings."""
+    rc = matplotlib.rcParams
+    rows = -(-len(labels) // ncol)
+    columns = [labels[k * rows:(k + 1) * rows] for k in range(ncol)]
+    entry = (rc["legend.handlelength"] + rc["legend.handletextpad"]) * fontsize
+    widths = [entry + max(text_width(renderer, t, fontsize) for t in col) for col in columns if col]
+    return sum(widths) + rc["legend.columnspacing"] * fontsize * (len(widths) - 1) + 2 * rc["legend.borderpad"] * fontsize
