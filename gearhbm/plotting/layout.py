@@ -121,8 +121,36 @@ def finish_panels(fig: Figure, axes, xlim=None, ylim0: bool = True, legend: bool
     arrange_stack(fig, axes, title=title, legend=box)
 
 
+# zlib level of the PNGs: 3 compresses these figures within 2 % of the default 6 in half the time.
+PNG_COMPRESSION = 3
+
+
+def opaque_png(fig: Figure, dpi: int) -> bytes:
+    """The figure drawn on its Agg canvas at `dpi`, as an RGB PNG (no alpha channel: an opaque
+    figure's is 255 everywhere, and a quarter fewer bytes to compress), no text metadata."""
+    from PIL import Image            # matplotlib's own dependency
+    saved = fig.dpi
+    fig.dpi = dpi
+    try:
+        fig.canvas.draw()
+        width, height = fig.canvas.get_width_height(physical=True)
+        image = Image.frombuffer("RGBA", (width, height), fig.canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
+    finally:
+        fig.dpi = saved
+    buf = io.BytesIO()
+    image.convert("RGB").save(buf, format="png", dpi=(dpi, dpi), compress_level=PNG_COMPRESSION)
+    return buf.getvalue()
+
+
 def figure_bytes(fig: Figure, format: str = "png", dpi: int = 150) -> bytes:
-    """Render a Figure with Agg to bytes (no metadata that changes from run to run)."""
+    """Render a Figure with Agg to bytes (no metadata that changes from run to run).
+
+    A PNG of an opaque figure on an Agg canvas (every figure of this package) is drawn directly
+    and written as RGB; anything else goes through ``savefig``.
+    """
+    if (format == "png" and isinstance(fig.canvas, FigureCanvasAgg) and fig.get_facecolor()[3] == 1
+            and not matplotlib.rcParams["savefig.transparent"]):
+        return opaque_png(fig, dpi)
     buf = io.BytesIO()
     meta = {"Software": None} if format in ("png", "pdf", "svg") else None
     if format == "pdf":
