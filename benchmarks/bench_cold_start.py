@@ -133,8 +133,8 @@ def report(r: dict) -> None:
         print(f"  process, {label:18s} {r[k]:7.2f} s   (load {r[k + '_load']}; stages {r[k + '_stages']})")
     print(f"  warm / (import + 3 branch + 0.5 s) = {r['warm'] / target_warm:5.2f}   target <= 1: "
           f"{'met' if r['warm'] <= target_warm else 'NOT met'}")
-    print(f"    the same without the figures stage ({fig:.2f} s, redrawn by --only hbm) = "
-          f"{(r['warm'] - fig) / target_warm:5.2f}")
+    if fig:                     # figures are redrawn only when the branch came out different
+        print(f"    the same without the figures stage ({fig:.2f} s) = {(r['warm'] - fig) / target_warm:5.2f}")
     print(f"  empty / warm                       = {r['empty'] / r['warm']:5.2f}   target <= 3: "
           f"{'met' if r['empty'] <= 3 * r['warm'] else 'NOT met'}")
     print(f"  all compiled: empty / warm         = {r['eager'] / r['full']:5.2f}; "

@@ -1,11 +1,11 @@
 """The figures stage of the Fig. 2 study, now and at the commit issue 13 was measured against.
 
-Run:  python benchmarks/bench_figures.py [--repeat 5] [--baseline COMMIT] [--no-baseline]
+Run:  python benchmarks/bench_figures.py [--repeat 3] [--rounds 3] [--baseline COMMIT] [--no-baseline]
 
-Both sides run the same probe in a process of their own, each on a copy of its own tree's
+Both sides run the same probe in processes of their own, each on a copy of its own tree's
 studies/fig02_frequency_response (the committed folder is never touched): one warm-up run of
 ``run_study(only="figures", force=True)`` (imports, font cache, mathtext parser), then `repeat`
-timed runs, best kept. The probe wraps ``plotting.branches.figure_panels`` (building each of
+timed runs; `rounds` such processes per side, the two sides alternating; the best run is kept. The probe wraps ``plotting.branches.figure_panels`` (building each of
 the four panel figures), ``plotting.figure_bytes`` (drawing and encoding each PNG) and
 ``plotting.figure_subharmonic`` (the period-2 figure, which the figures stage draws only since
 after the baseline), so every figure gets its build and draw time, and the stage its total.
@@ -56,13 +56,13 @@ if hasattr(plotting, "figure_subharmonic"):
 best = None
 for k in range(repeat + 1):
     log.clear()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     run_study(study, only="figures", force=True, progress=False)
-    total = time.perf_counter() - t0
+    total, cpu = time.perf_counter() - t0, time.process_time() - c0
     builds = [t for kind, t in log if kind == "build"]
     draws = [t for kind, t in log if kind == "draw"]
     period2 = [t for kind, t in log if kind == "build_period2"]
-    run = {"total": total, "build": builds, "draw": draws[:len(builds)],
+    run = {"total": total, "cpu": cpu, "build": builds, "draw": draws[:len(builds)],
            "period2": (period2[0] + draws[len(builds)]) if period2 and len(draws) > len(builds) else None}
     if k > 0 and (best is None or total < best["total"]):
         best = run
@@ -85,6 +85,7 @@ def load() -> str:
 
 def probe(tree: Path, work: Path, repeat: int, name: str) -> dict:
     study = work / f"study-{name}"
+    shutil.rmtree(study, ignore_errors=True)
     shutil.copytree(tree / STUDY, study)
     env = dict(os.environ, PYTHONPATH=str(tree), MPLBACKEND="Agg", GEARHBM_CACHE_DIR=str(work / "cache"))
     res = subprocess.run([sys.executable, "-c", PROBE, str(study), str(repeat)], env=env, capture_output=True,
@@ -107,21 +108,36 @@ def baseline_tree(commit: str, work: Path) -> Path:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=5, help="timed runs per side (best is kept)")
+    ap.add_argument("--repeat", type=int, default=3, help="timed runs per process (best is kept)")
+    ap.add_argument("--rounds", type=int, default=3, help="processes per side, the sides interleaved")
     ap.add_argument("--baseline", default=BASELINE, help=f"commit to compare with (default {BASELINE})")
     ap.add_argument("--no-baseline", action="store_true", help="time the current tree only")
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="gearhbm-bench-figures-"))
     try:
         print(f"fig02 figures stage, {os.cpu_count()} cores, load at start {load()}")
-        now = probe(ROOT, work, args.repeat, "now")
-        base = None
+        trees = {"now": ROOT}
         if not args.no_baseline:
             try:
-                base = probe(baseline_tree(args.baseline, work), work, args.repeat, "baseline")
-            except (RuntimeError, subprocess.CalledProcessError) as err:
-                print(f"baseline {args.baseline} could not be run ({err}); compare with issue 13's 8.0 s "
-                      "for four PNGs on a quiet machine")
+                trees["baseline"] = baseline_tree(args.baseline, work)
+            except subprocess.CalledProcessError as err:
+                print(f"no tree of {args.baseline} ({err.stderr.decode(errors='replace').strip()}); compare with "
+                      "issue 13's 8.0 s for four PNGs on a quiet machine")
+        best: dict = {}
+        for _ in range(args.rounds):               # interleaved, so a change of load hits both
+            for name, tree in list(trees.items()):
+                try:
+                    run = probe(tree, work, args.repeat, name)
+                except RuntimeError as err:
+                    if name == "now":
+                        raise
+                    print(f"baseline {args.baseline} could not be run ({err}); compare with issue 13's "
+                          "8.0 s for four PNGs on a quiet machine")
+                    del trees[name]
+                    continue
+                if name not in best or run["total"] < best[name]["total"]:
+                    best[name] = run
+        now, base = best["now"], best.get("baseline")
         rows = [("figure", "now build", "now draw", "base build", "base draw", "base / now")]
         for k, name in enumerate(FIGURES):
             nb, nd = now["build"][k], now["draw"][k]
@@ -135,11 +151,12 @@ def main(argv=None):
             print("  " + "  ".join(c.ljust(w) for c, w in zip(r, width)))
         four = sum(now["build"][:4]) + sum(now["draw"][:4])
         print(f"  the four figures now: {four:.3f} s; period-2 figure (now in this stage): "
-              f"{now['period2'] or 0:.3f} s; whole stage now: {now['total']:.3f} s ({pngs(now)} PNGs)")
+              f"{now['period2'] or 0:.3f} s; whole stage now: {now['total']:.3f} s ({pngs(now)} PNGs, "
+              f"CPU {now['cpu']:.3f} s)")
         if base is not None:
             four_base = sum(base["build"][:4]) + sum(base["draw"][:4])
             print(f"  the four figures at {args.baseline}: {four_base:.3f} s; whole stage: {base['total']:.3f} s "
-                  f"({pngs(base)} PNGs)")
+                  f"({pngs(base)} PNGs, CPU {base['cpu']:.3f} s)")
             print(f"  baseline / now, four figures: {four_base / four:.2f}; whole stage: "
                   f"{base['total'] / now['total']:.2f}")
         print(f"  against issue 13's 8.0 s (quiet machine, four PNGs): {8.0 / now['total']:.1f}x less "
