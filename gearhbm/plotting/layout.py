@@ -145,11 +145,11 @@ def opaque_png(fig: Figure, dpi: int) -> bytes:
 def figure_bytes(fig: Figure, format: str = "png", dpi: int = 150) -> bytes:
     """Render a Figure with Agg to bytes (no metadata that changes from run to run).
 
-    A PNG of an opaque figure on an Agg canvas (every figure of this package) is drawn directly
-    and written as RGB; anything else goes through ``savefig``.
+    A PNG of an opaque figure on an Agg canvas of its own (every figure of this package; not a
+    pyplot window) is drawn directly and written as RGB; anything else goes through ``savefig``.
     """
-    if (format == "png" and isinstance(fig.canvas, FigureCanvasAgg) and fig.get_facecolor()[3] == 1
-            and not matplotlib.rcParams["savefig.transparent"]):
+    if (format == "png" and isinstance(fig.canvas, FigureCanvasAgg) and fig.canvas.manager is None
+            and fig.get_facecolor()[3] == 1 and not matplotlib.rcParams["savefig.transparent"]):
         return opaque_png(fig, dpi)
     buf = io.BytesIO()
     meta = {"Software": None} if format in ("png", "pdf", "svg") else None
