@@ -59,7 +59,8 @@ def plot_period_branch(branch, y: str = "p1_rms", ax=None, rms_harmonics: int = 
 def _doublings_of_branch(branch, y: str, rms_harmonics: int) -> list[tuple[float, float]]:
     """(Lambda, y) of the period doublings of a Branch, its rms computed from the solution."""
     mesh = int(y[1]) - 1
-    return [(s.param, period_m.period_rms(s.x, branch.n_mesh, branch.period_multiple, rms_harmonics)[mesh])
+    return [(s.param, period_m.period_rms(s.x, branch.n_mesh, branch.period_multiple, rms_harmonics,
+                                               branch.rms_grid)[mesh])
             for s in branch.special_points if s.kind == "period_doubling"]
 
 
