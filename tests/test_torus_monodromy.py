@@ -79,3 +79,13 @@ def test_ni_started_on_a_stable_hb_torus_stays_on_it():
     assert on == 1 and diff < 1e-3
     with pytest.raises(ArgumentError, match="hb"):
         ni_from_torus(MultiFrequencyHB(params, [5], [32], "box", smoothing=1e-3), sol)
+
+
+def test_liouville_holds_over_a_long_common_period():
+    """37/23 at Lambda = 0.3: q T = 482, the decayed multipliers fall below eps |mu_max| (their
+    eigenvalues are noise), yet |det M| from the running QR keeps the Liouville identity."""
+    params = load_parameter_set("al-shyyab-kahraman-2005").replace(mesh_ratio=Fraction(37, 23))
+    mf = MultiFrequencyHB(params, [3, 3], [16, 16], "box", smoothing=1e-3)
+    st = torus_point_stability(mf.solve(0.3, x0=mf.static_guess()), mf.excitation)
+    assert st.method == "monodromy" and st.cycles == 23
+    assert st.liouville_error < 1e-6 and st.stable is True and np.isfinite(st.largest)

@@ -114,18 +114,29 @@ def monodromy_stability(solution, excitation, cycles: int, steps: int = MONODROM
     """Floquet multipliers of a torus point whose bases are commensurate: the motion repeats after
     `cycles` = q mesh-1 cycles (:func:`common_cycles`), and the monodromy matrix over that common
     period decides stability exactly (to the RK4 error), with no margin. ``exponents`` are the
-    Floquet exponents log|mu| / (q T); their sum is -trace(C) (Liouville, det M = exp(-tr C q T)).
+    Floquet exponents log|mu| / (q T), largest first (the smallest lose accuracy below eps
+    |mu_max|); the Liouville check is on log|det M| / (q T) = -trace(C), with |det M| from the
+    QR of the running product, which keeps every decayed direction.
     """
     if not isinstance(cycles, (int, np.integer)) or cycles < 1:
         raise ArgumentError("cycles", cycles, "an integer >= 1 (mesh-1 cycles of the common period)")
     per_cycle = cycle_propagators(solution, excitation, int(cycles), steps)
-    M = np.eye(per_cycle.shape[1])
+    n2 = per_cycle.shape[1]
+    M = np.eye(n2)
+    Y, log_det = np.eye(n2), 0.0
     for P in per_cycle:
         M = P @ M
+        # |det M| from the QR of the running product: the eigenvalues of M hold the dominant
+        # multipliers, but the decayed ones (|mu| ~ exp(-zeta q T)) sink below eps |mu_max|
+        Y, R = np.linalg.qr(P @ Y)
+        log_det += float(np.sum(np.log(np.abs(np.diag(R)))))
     mu = np.linalg.eigvals(M)
-    exps = np.sort(np.log(np.abs(mu)) / (cycles * 2 * np.pi / solution.Lambda))[::-1]
-    return TorusStability(exps, float(abs(exps.sum() + np.trace(excitation.C))), 0.0,
-                          multipliers=mu[np.argsort(-np.abs(mu))], cycles=int(cycles))
+    mu = mu[np.argsort(-np.abs(mu))]
+    period = cycles * 2 * np.pi / solution.Lambda
+    with np.errstate(divide="ignore"):
+        exps = np.log(np.abs(mu)) / period
+    return TorusStability(exps, float(abs(log_det / period + np.trace(excitation.C))), 0.0,
+                          multipliers=mu, cycles=int(cycles))
 
 
 def torus_point_stability(solution, excitation, **lyapunov_options) -> TorusStability:
