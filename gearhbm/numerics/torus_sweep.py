@@ -88,7 +88,8 @@ def ni_from_torus(hb: MultiFrequencyHB, solution, options: TorusSweepOptions | N
 
     Integrates the equations of `hb` from the state of `solution` (a TorusSolution of `hb`) at
     t = 0 for ``options.transient`` mesh-1 cycles, records ``options.record`` more and returns
-    (on_torus, max_rel_diff): 1 if that record passes the torus test, else 0, and its largest
+    (on_torus, max_rel_diff): 1 if that record passes the torus test (or repeats, for
+    commensurate bases), else 0, and its largest
     relative rms difference from the HB point at the mesh orders. A stable HB torus that NI
     started on it keeps is a motion NI can reach (it may coexist with another one).
     """
@@ -103,8 +104,8 @@ def ni_from_torus(hb: MultiFrequencyHB, solution, options: TorusSweepOptions | N
 
 def _ni_from_torus(sol, lam, s0, hb, ex, opts, settle, record, grid, hb_rms) -> tuple:
     """Integrate from the HB torus state at cycle s0 (a side run: the sweep's own state is kept):
-    (1 if the record after `transient` cycles is on a torus, else 0; its largest rms difference
-    from HB at the mesh orders)."""
+    (1 if the record after `transient` cycles is on a torus or periodic, else 0; its largest rms
+    difference from HB at the mesh orders)."""
     L = ex.n_coordinates
     t0 = np.array([2 * np.pi * s0 / lam])
     y = np.concatenate([sol.samples(t0)[:, 0], sol.velocities(t0)[:, 0]])
@@ -113,11 +114,15 @@ def _ni_from_torus(sol, lam, s0, hb, ex, opts, settle, record, grid, hb_rms) -> 
     X = np.asarray(record(x0=y, p=[lam, s1])["xf"])
     t = 2 * np.pi * (s1 + grid) / lam
     spc = opts.samples_per_cycle
-    curve = torus_test(X[:, spc - 1::spc].T, t[spc - 1::spc], lam, ex.rates[1])
+    section = X[:, spc - 1::spc].T
+    # on the torus: a closed section curve or, for commensurate bases, a repeating section (its
+    # q points are too few for the curve test)
+    stays = (_period(section, opts.max_period, opts.period_tol) > 0
+             or torus_test(section, t[spc - 1::spc], lam, ex.rates[1]).on_torus)
     fit = fit_torus(t, X[:L], hb.basis, ex.rates, lam)
     rms = [fit.mesh_order_rms(0 if base is None else base)[l] for l, base in enumerate(ex.base_of)]
     diff = max(abs(a / b - 1) for a, b in zip(hb_rms, rms) if b > 0)
-    return int(curve.on_torus), float(diff)
+    return int(stays), float(diff)
 
 
 def _period(section: np.ndarray, max_period: int, tol: float) -> int:
