@@ -28,6 +28,25 @@ def is_optimization(d: Path) -> bool:
     return "[design]" in (d / "study.toml").read_text()
 
 
+def without_settle_tol(d):
+    """The normalized config without ni.settle_tol (in every [ni] options dict, cases included)."""
+    if isinstance(d, dict):
+        return {k: without_settle_tol(v) for k, v in d.items() if not (k == "settle_tol" and "transient_periods" in d)}
+    if isinstance(d, list):
+        return [without_settle_tol(v) for v in d]
+    return d
+
+
+def predates_settle_tol(d: Path) -> bool:
+    """The study sweeps by NI and its manifest was written before ni.settle_tol existed."""
+    text = (d / "manifest.json").read_text()
+    return ('"transient_periods"' in text or '"ni": {' in text) and '"settle_tol"' not in text
+
+
+STALE_NI = ("recorded before ni.settle_tol (the adaptive NI transient, issue 13 item 4): its NI hashes "
+            "move with the new key and the NI results rerun when the study is regenerated")
+
+
 def stage_inputs(stages: dict, names, suffixes) -> dict:
     inputs = {}
     for name in names:
@@ -99,10 +118,18 @@ def test_committed_study_hashes_are_unchanged(d):
     if is_optimization(d):
         # The optimization runs as the runner's "optimize" stage (older manifests: a top-level hash).
         recorded = (m["stages"].get("optimize") or {}).get("config_hash") or m["config"].get("config_hash")
+        if predates_settle_tol(d) and load_optimization(d).config_hash != recorded:
+            pytest.xfail(STALE_NI)
         assert load_optimization(d).config_hash == recorded
         return
     cfg = load_study(d)
-    assert cfg.to_dict() == m["config"]["normalized"]
+    normalized, recorded = cfg.to_dict(), m["config"]["normalized"]
+    if normalized != recorded and without_settle_tol(normalized) == recorded:
+        # ni.settle_tol (the adaptive NI transient, issue 13 item 4) is newer than this manifest:
+        # everything else normalizes as recorded; the [ni] hashes move with the new key, so the
+        # NI results are stale (by design: the transient changed) until the study is regenerated.
+        pytest.xfail(STALE_NI)
+    assert normalized == recorded
     assert cfg.config_hash() == m["config"]["normalized_sha256"]
     stages = m["stages"]
     expected = {}
@@ -119,5 +146,10 @@ def test_committed_study_hashes_are_unchanged(d):
     checked = [n for n in expected if n in stages]
     if cfg.kind != "bifurcation":
         assert len(checked) >= len(stages) - 1      # all but the summary of a multi-case study
+    stale = [n for n in checked if stages[n]["config_hash"] != expected[n]]
+    if stale and predates_settle_tol(d):
+        # Everything that does not depend on [ni] must still hash as recorded.
+        assert all(n.startswith("case:") or n.startswith("ni_") for n in stale), stale
+        pytest.xfail(STALE_NI)
     for name in checked:
         assert stages[name]["config_hash"] == expected[name], name

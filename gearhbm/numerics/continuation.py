@@ -150,7 +150,7 @@ def continuation(hb: HarmonicBalance, parameter: str = "Lambda", start: float = 
     Branch
         ``meta["start"]`` says how the branch was started: ``from`` ("static", "ni" or "x0"),
         ``guess_residual`` (|r|_inf of the initial guess) and ``residual`` (of the converged
-        first point); for "ni" also ``ni_period`` and ``ni_rms``.
+        first point); for "ni" also ``ni_period``, ``ni_rms`` and ``ni_transient_periods``.
     """
     opts = options or ContinuationOptions()
     for name, v in (("start", start), ("stop", stop)):

@@ -14,7 +14,9 @@ after a whole number of periods.
 
 The steady state at one frequency (:func:`steady_state`) is found by brute force, as in the
 paper's NI reference: integrate a long transient, sample the Poincare map (the state once per
-excitation period), detect the period multiple m, record m periods and take a DFT. The rms
+excitation period), detect the period multiple m, record m periods and take a DFT. The transient
+stops early once the map has settled (``settle_tol``, :mod:`gearhbm.numerics.settling`), in
+chunks of ``SETTLE_EVERY`` periods; ``transient_periods`` is its length when it never settles. The rms
 follows the paper (section 4.1, no factor 1/2): for a period-1 motion it is
 sqrt(A_1^2 + A_2^2 + A_3^2) with A_r the amplitude of harmonic r of w0 = Lambda / q; for a
 period-m motion the subharmonics up to the same frequency are included.
@@ -37,12 +39,14 @@ from gearhbm import caches, fourier
 from gearhbm.validation import is_int as _is_int
 from gearhbm.errors import ArgumentError, ConvergenceError
 from gearhbm.numerics.periods import detect_period
+from gearhbm.numerics.settling import settled_period
 from gearhbm.results.records import SweepResult, contact_regime
 from gearhbm.results.status import Status, check_on_failure
 
-__all__ = ["IntegrationOptions", "simulate", "steady_state", "sweep", "clear_cache"]
+__all__ = ["IntegrationOptions", "SETTLE_EVERY", "simulate", "steady_state", "sweep", "clear_cache"]
 
 _METHODS = ("adams", "bdf")
+SETTLE_EVERY = 8     # periods integrated between two settling tests of the adaptive transient
 
 
 def _is_num(v) -> bool:
@@ -61,7 +65,9 @@ class IntegrationOptions:
         1e-7 relative on the paper preset (measured against rtol = 1e-12), far below the 0.1 %
         HBM/NI agreement, and a Poincare-map noise floor (~1e-7) well under period_tol.
     transient_periods : int
-        Excitation periods integrated and discarded before the Poincare map is sampled.
+        Excitation periods integrated and discarded before the Poincare map is sampled: the
+        length of the transient, or with ``settle_tol > 0`` its maximum (a motion that never
+        settles, chaotic or quasi-periodic, runs all of it).
     max_period : int
         Largest period multiple m that is detected; the map is sampled for 2 * max_period periods.
     period_tol : float
@@ -80,6 +86,13 @@ class IntegrationOptions:
     max_steps : int
         CVODES step limit between two output points (a period needs a few hundred steps at
         Lambda ~ 0.1; the limit only bounds the time lost on a diverging motion).
+    settle_tol : float
+        Adaptive transient: stop as soon as the last 2 * max_period + 1 map samples pass the
+        period test with margin and the estimated distance of the last one from its limit (the
+        geometric tail of the lag-m differences, see :func:`~gearhbm.numerics.settling.settled_period`)
+        is <= settle_tol * scale; tested every ``SETTLE_EVERY`` periods. 0 = the fixed
+        transient of ``transient_periods`` periods. The default 5e-8 keeps the Fig. 2 sweeps'
+        period column and their rms within 1e-6 relative of the fixed 300-period transient.
     """
 
     rtol: float = 1e-9
@@ -93,6 +106,7 @@ class IntegrationOptions:
     rms_harmonics: int = 3
     method: str = "adams"
     max_steps: int = 50000
+    settle_tol: float = 5e-8
 
     def __post_init__(self):
         if not (_is_num(self.rtol) and 0 < self.rtol <= 1e-3):
@@ -120,6 +134,9 @@ class IntegrationOptions:
             raise ArgumentError("method", self.method, f"one of {list(_METHODS)}")
         if not (_is_int(self.max_steps) and self.max_steps >= 100):
             raise ArgumentError("max_steps", self.max_steps, "an integer >= 100")
+        if not (_is_num(self.settle_tol) and 0 <= self.settle_tol <= self.period_tol):
+            raise ArgumentError("settle_tol", self.settle_tol,
+                                f"0 (fixed transient) or a number in (0, period_tol = {self.period_tol:g}]")
 
     @classmethod
     def from_dict(cls, d: dict | None) -> "IntegrationOptions":
@@ -213,6 +230,31 @@ def _run(model, Pv, y0, n_periods, per_period, opts, Lambda) -> np.ndarray:
     return X
 
 
+def _map_sequence(model, Pv, y, opts, Lambda) -> np.ndarray:
+    """Map samples x_0 = y, x_1, ..., x_K: the transient and, last, the period-test window.
+
+    K = transient_periods + 2 max_period for a fixed transient (one integrator call). Adaptive
+    (settle_tol > 0): chunks of SETTLE_EVERY periods until the sequence has settled or K reaches
+    that maximum; a settled period-m sequence is extended to K = transient_periods + 2 max_period
+    (mod m), so that the window starts on the same orbit point as the fixed transient's.
+    """
+    n_map = 2 * opts.max_period
+    total = opts.transient_periods + n_map
+    if opts.settle_tol == 0:
+        return np.vstack([y[None, :], _run(model, Pv, y, total, 1, opts, Lambda)])
+    backlash = float(np.max(model.params.backlash))
+    X = np.vstack([y[None, :], _run(model, Pv, y, n_map, 1, opts, Lambda)])
+    while X.shape[0] - 1 < total:
+        scale = max(float(np.max(np.abs(X[-n_map - 1:]))), backlash)
+        m = settled_period(X, opts.max_period, opts.period_tol, opts.settle_tol, scale)
+        n_more = (total - X.shape[0] + 1) % m if m else min(max(SETTLE_EVERY, X.shape[0] // 4), total - X.shape[0] + 1)
+        if n_more:
+            X = np.vstack([X, _run(model, Pv, X[-1], n_more, 1, opts, Lambda)])
+        if m:
+            break
+    return X
+
+
 def _check_inputs(model, Lambda, y0):
     if not (_is_num(Lambda) and Lambda > 0):
         raise ArgumentError("Lambda", Lambda, "a finite mesh frequency > 0")
@@ -265,10 +307,10 @@ def simulate(model, Lambda: float, y0=None, periods: int = 10, samples_per_perio
 def steady_state(model, Lambda: float, y0=None, options: IntegrationOptions | None = None) -> dict:
     """Steady-state response at one mesh frequency by long-time integration.
 
-    Integrates ``transient_periods`` periods from y0, samples the Poincare map (the state at
-    t = kT) for 2 * max_period further periods, detects the period multiple m, records m periods
-    (``record_periods`` if not periodic) at ``samples_per_period`` samples per period and takes
-    the DFT of the recorded p.
+    Integrates ``transient_periods`` periods from y0 (fewer once the map has settled, with
+    ``settle_tol > 0``), samples the Poincare map (the state at t = kT) for 2 * max_period
+    further periods, detects the period multiple m, records m periods (``record_periods`` if not
+    periodic) at ``samples_per_period`` samples per period and takes the DFT of the recorded p.
 
     Parameters
     ----------
@@ -291,7 +333,9 @@ def steady_state(model, Lambda: float, y0=None, options: IntegrationOptions | No
         samples after the transient; ``window_periods``; ``t`` (window_periods * Q,) and
         ``samples`` (window_periods * Q, 2L) the recorded window (t from its start);
         ``final_state`` (2L,) the state at the end of the window, one whole number of periods
-        after the last map sample (use it to start the next frequency); ``status``
+        after the last map sample (use it to start the next frequency); ``transient_periods``
+        the periods integrated before the map samples (``transient_periods`` of the options
+        unless the adaptive transient stopped early); ``status``
         (``Status.COMPLETED``), ``success`` and ``message`` as on every result (an integrator
         failure raises ConvergenceError).
     """
@@ -300,10 +344,9 @@ def steady_state(model, Lambda: float, y0=None, options: IntegrationOptions | No
     L = model.n_mesh
     Pv = model.P(Lambda)
     n_map = 2 * opts.max_period
-    # Transient and map sampling in one call: the per-period outputs are the map for free.
-    X = _run(model, Pv, y, opts.transient_periods + n_map, 1, opts, Lambda)
-    X = np.vstack([y[None, :], X])
-    poincare = X[opts.transient_periods:]
+    # Transient and map sampling together: the per-period outputs are the map for free.
+    X = _map_sequence(model, Pv, y, opts, Lambda)
+    poincare = X[-n_map - 1:]
     scale = max(float(np.max(np.abs(poincare))), float(np.max(model.params.backlash)))
     m, residuals = detect_period(poincare, opts.max_period, opts.period_tol, scale, residuals=True)
 
@@ -333,6 +376,7 @@ def steady_state(model, Lambda: float, y0=None, options: IntegrationOptions | No
         "t": T * np.arange(M * Q) / Q,
         "samples": samples,
         "final_state": final,
+        "transient_periods": int(X.shape[0] - 1 - n_map),
         "status": Status.COMPLETED,      # a failed integration raises ConvergenceError instead
         "success": True,
         "message": "",
@@ -414,6 +458,7 @@ def sweep(model, Lambdas, direction: str = "up", y0=None, options: IntegrationOp
         contact=stack("contact", (L,), dtype=int),
         poincare=[r["poincare"] for r in rows],
         final_state=stack("final_state", (2 * L,)),
+        transient=stack("transient_periods", (), dtype=int),
         coefficients=np.array([r["coefficients"][:, :2 * H + 1] if r["period"] == 1
                                else np.full((L, 2 * H + 1), np.nan) for r in rows]).reshape(k, L, 2 * H + 1),
         meta={"status": status, "message": message, "n_requested": int(n), "n_done": k,

@@ -27,16 +27,18 @@ def ni_guess(hb, P, options: IntegrationOptions | None = None) -> tuple[np.ndarr
         parameters at Lambda = P[0], so P must be the model's parameter vector at that Lambda
         (a continuation in the mesh frequency).
     options : IntegrationOptions, optional
-        Settings of the integration (default: ``IntegrationOptions()``, 300 transient periods
-        from the static deflection at rest).
+        Settings of the integration from the static deflection at rest (default:
+        ``IntegrationOptions()``: the adaptive transient, which stops once the Poincare map has
+        settled, at most 300 periods; ``settle_tol = 0`` integrates all of them).
 
     Returns
     -------
     x0 : ndarray (n_mesh * (2R + 1),)
         The guess.
     info : dict
-        ``ni_period`` (the period NI found, in excitation periods) and ``ni_rms`` (its p_rms
-        per mesh, NI's definition).
+        ``ni_period`` (the period NI found, in excitation periods), ``ni_rms`` (its p_rms
+        per mesh, NI's definition) and ``ni_transient_periods`` (the periods it integrated
+        before sampling the map).
 
     Raises
     ------
@@ -59,4 +61,5 @@ def ni_guess(hb, P, options: IntegrationOptions | None = None) -> tuple[np.ndarr
         raise ContinuationError(f'start_from = "ni": {err.valid}; the HB branch is period-{hb.m}, '
                                 "so it cannot start from that motion (start elsewhere, or from "
                                 '"static")') from None
-    return x0, {"ni_period": int(ss["period"]), "ni_rms": [float(r) for r in ss["rms"]]}
+    return x0, {"ni_period": int(ss["period"]), "ni_rms": [float(r) for r in ss["rms"]],
+                "ni_transient_periods": int(ss["transient_periods"])}

@@ -245,8 +245,10 @@ class SweepResult:
     final_state: np.ndarray | None = None
     coefficients: np.ndarray | None = None   # (N, L, 2R+1) of period-1 points (NaN otherwise)
     meta: dict = field(default_factory=dict)
+    transient: np.ndarray | None = None      # (N,) periods integrated before the map (adaptive transient)
 
-    _ARRAYS = ("Lambda", "rms", "mean", "period", "amplitudes", "contact", "final_state", "coefficients")
+    _ARRAYS = ("Lambda", "rms", "mean", "period", "amplitudes", "contact", "final_state", "coefficients",
+               "transient")
 
     def __repr__(self) -> str:
         lam = np.asarray(self.Lambda)
@@ -280,6 +282,8 @@ class SweepResult:
         for i in range(L):
             for r in range(self.amplitudes.shape[2]):
                 cols[f"p{i + 1}_A{r + 1}"] = self.amplitudes[:, i, r]
+        if self.transient is not None:
+            cols["transient_periods"] = np.asarray(self.transient, dtype=int)
         return cols
 
     def to_pandas(self):

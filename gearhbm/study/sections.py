@@ -91,7 +91,8 @@ class StabilitySection:
 
 NI_OPTIONS = option_keys(IntegrationOptions, {
     "rtol": ("CVODES relative tolerance", "(0, 1e-3]"), "atol": ("CVODES absolute tolerance", "> 0"),
-    "transient_periods": ("excitation periods integrated and discarded at each frequency", ">= 0"),
+    "transient_periods": ("excitation periods integrated and discarded at each frequency (the most, with "
+                          "`settle_tol` > 0)", ">= 0"),
     "max_period": ("largest period multiple detected on the Poincare map", "1..256"),
     "period_tol": ("tolerance of the period test, relative to the state scale", "(0, 1)"),
     "record_periods": ("recorded window when no period <= `max_period` is found", ">= 1"),
@@ -99,7 +100,11 @@ NI_OPTIONS = option_keys(IntegrationOptions, {
     "harmonics": ("harmonics of w0 whose amplitudes are written (`p1_A1`...)", ">= 1"),
     "rms_harmonics": ("harmonics in the rms (3 = the paper's)", ">= 1", "`hbm.rms_harmonics`"),
     "method": ("CVODES multistep method (the problem is not stiff)", "`adams`, `bdf`"),
-    "max_steps": ("CVODES step limit between two output points", ">= 100")},
+    "max_steps": ("CVODES step limit between two output points", ">= 100"),
+    "settle_tol": ("adaptive transient: stop once the Poincare map has settled, the estimated distance of its "
+                   "last sample from the limit (geometric tail of the period-m differences) <= `settle_tol` x the "
+                   "state scale; `transient_periods` is then the maximum (a motion that never settles runs all "
+                   "of it). 0 = the fixed transient", "0 or (0, `period_tol`]")},
     limits={"harmonics": res.ni_harmonics_key, "rms_harmonics": res.ni_harmonics_key,
             "max_steps": res.step_limit_key})
 
