@@ -15,8 +15,10 @@ after a whole number of periods.
 The steady state at one frequency (:func:`steady_state`) is found by brute force, as in the
 paper's NI reference: integrate a long transient, sample the Poincare map (the state once per
 excitation period), detect the period multiple m, record m periods and take a DFT. The transient
-stops early once the map has settled (``settle_tol``, :mod:`gearhbm.numerics.settling`), in
-chunks of ``SETTLE_EVERY`` periods; ``transient_periods`` is its length when it never settles. The rms
+stops early once the map has settled (``settle_tol``, :mod:`gearhbm.numerics.settling`), tested
+after chunks of ``SETTLE_EVERY`` periods at first and of a quarter of the periods integrated so
+far later (every chunk restarts CVODES, which adds noise of its own to a long transient);
+``transient_periods`` is its length when it never settles. The rms
 follows the paper (section 4.1, no factor 1/2): for a period-1 motion it is
 sqrt(A_1^2 + A_2^2 + A_3^2) with A_r the amplitude of harmonic r of w0 = Lambda / q; for a
 period-m motion the subharmonics up to the same frequency are included.
@@ -46,7 +48,7 @@ from gearhbm.results.status import Status, check_on_failure
 __all__ = ["IntegrationOptions", "SETTLE_EVERY", "simulate", "steady_state", "sweep", "clear_cache"]
 
 _METHODS = ("adams", "bdf")
-SETTLE_EVERY = 8     # periods integrated between two settling tests of the adaptive transient
+SETTLE_EVERY = 8     # periods between the first settling tests of the adaptive transient (then K / 4)
 
 
 def _is_num(v) -> bool:
@@ -90,7 +92,8 @@ class IntegrationOptions:
         Adaptive transient: stop as soon as the last 2 * max_period + 1 map samples pass the
         period test with margin and the estimated distance of the last one from its limit (the
         geometric tail of the lag-m differences, see :func:`~gearhbm.numerics.settling.settled_period`)
-        is <= settle_tol * scale; tested every ``SETTLE_EVERY`` periods. 0 = the fixed
+        is <= settle_tol * scale; tested every max(``SETTLE_EVERY``, K / 4) periods, K the
+        periods integrated so far. 0 = the fixed
         transient of ``transient_periods`` periods. The default 5e-8 keeps the Fig. 2 sweeps'
         period column and their rms within 1e-6 relative of the fixed 300-period transient.
     """
@@ -234,9 +237,9 @@ def _map_sequence(model, Pv, y, opts, Lambda) -> np.ndarray:
     """Map samples x_0 = y, x_1, ..., x_K: the transient and, last, the period-test window.
 
     K = transient_periods + 2 max_period for a fixed transient (one integrator call). Adaptive
-    (settle_tol > 0): chunks of SETTLE_EVERY periods until the sequence has settled or K reaches
-    that maximum; a settled period-m sequence is extended to K = transient_periods + 2 max_period
-    (mod m), so that the window starts on the same orbit point as the fixed transient's.
+    (settle_tol > 0): chunks of max(SETTLE_EVERY, K / 4) periods until the sequence has settled
+    or K reaches that maximum; a settled period-m sequence is extended to K = transient_periods
+    + 2 max_period (mod m), so that the window starts on the same orbit point as the fixed one.
     """
     n_map = 2 * opts.max_period
     total = opts.transient_periods + n_map
@@ -245,9 +248,10 @@ def _map_sequence(model, Pv, y, opts, Lambda) -> np.ndarray:
     backlash = float(np.max(model.params.backlash))
     X = np.vstack([y[None, :], _run(model, Pv, y, n_map, 1, opts, Lambda)])
     while X.shape[0] - 1 < total:
+        left = total - (X.shape[0] - 1)
         scale = max(float(np.max(np.abs(X[-n_map - 1:]))), backlash)
         m = settled_period(X, opts.max_period, opts.period_tol, opts.settle_tol, scale)
-        n_more = (total - X.shape[0] + 1) % m if m else min(max(SETTLE_EVERY, X.shape[0] // 4), total - X.shape[0] + 1)
+        n_more = left % m if m else min(max(SETTLE_EVERY, X.shape[0] // 4), left)
         if n_more:
             X = np.vstack([X, _run(model, Pv, X[-1], n_more, 1, opts, Lambda)])
         if m:
