@@ -91,11 +91,13 @@ class IntegrationOptions:
     settle_tol : float
         Adaptive transient: stop as soon as the last 2 * max_period + 1 map samples pass the
         period test with margin and the estimated distance of the last one from its limit (the
-        geometric tail of the lag-m differences, see :func:`~gearhbm.numerics.settling.settled_period`)
-        is <= settle_tol * scale; tested every max(``SETTLE_EVERY``, K / 4) periods, K the
-        periods integrated so far. 0 = the fixed
-        transient of ``transient_periods`` periods. The default 5e-8 keeps the Fig. 2 sweeps'
-        period column and their rms within 1e-6 relative of the fixed 300-period transient.
+        geometric tail of the lag-m differences, see
+        :func:`~gearhbm.numerics.settling.settled_period`) is <= settle_tol * scale; tested every
+        max(``SETTLE_EVERY``, K / 4) periods, K the periods integrated so far. 0 = the fixed
+        transient of ``transient_periods`` periods. With the default 5e-8 the rms of the Fig. 2
+        sweeps' periodic points moves by at most 1.6e-6 relative, point by point 1.25e-6: the
+        integrator's own noise there (a 1e-12 change of the start state moves the fixed answer
+        by up to 8e-7); see ``benchmarks/README.md``.
     """
 
     rtol: float = 1e-9
