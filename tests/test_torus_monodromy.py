@@ -89,3 +89,16 @@ def test_liouville_holds_over_a_long_common_period():
     st = torus_point_stability(mf.solve(0.3, x0=mf.static_guess()), mf.excitation)
     assert st.method == "monodromy" and st.cycles == 23
     assert st.liouville_error < 1e-6 and st.stable is True and np.isfinite(st.largest)
+
+
+def test_cycle_propagators_in_blocks_equal_one_block(monkeypatch):
+    """Low Lambda needs many steps per cycle: the propagators are built a block of cycles at a
+    time (bounded memory), with the same result."""
+    from gearhbm.numerics import torus_stability
+    params = load_parameter_set("al-shyyab-kahraman-2005")
+    mf = MultiFrequencyHB(params, [3, 3], [16, 16], "box", ratios=[1, 2 ** 0.5], smoothing=1e-3)
+    sol = mf.solve(0.4, x0=mf.static_guess())
+    whole = torus_stability.cycle_propagators(sol, mf.excitation, 7, 96)
+    monkeypatch.setattr(torus_stability, "MAX_BLOCK_STEPS", 3 * 700)      # blocks of 2-3 cycles
+    np.testing.assert_allclose(torus_stability.cycle_propagators(sol, mf.excitation, 7, 96), whole,
+                               rtol=0, atol=1e-13)

@@ -151,6 +151,9 @@ def trace(hb: MultiFrequencyHB, start: float, stop: float, ds: float = 0.01, ds_
     tangent /= np.linalg.norm(tangent)
     status, message = Status.MAX_STEPS, f"stopped after max_steps = {max_steps} points"
     span = abs(stop - start)
+    # how far the branch may run back past start: its length, and for Lambda at most half of start
+    # (a branch turning down towards Lambda = 0 has left the study's range, and its periods grow)
+    back = min(span, 0.5 * abs(start)) if in_lambda else span
     for _ in range(max_steps):
         y = np.append(xs[-1], lams[-1])
         while True:
@@ -178,7 +181,7 @@ def trace(hb: MultiFrequencyHB, start: float, stop: float, ds: float = 0.01, ds_
         if direction * (lam_new - stop) >= 0:
             status, message = Status.COMPLETED, ""
             break
-        if direction * (start - lam_new) > span:
+        if direction * (start - lam_new) > back:
             status, message = Status.LEFT_RANGE, f"the branch turned back past start to {hb.parameter} = {lam_new:.6g}"
             break
     branch = TorusBranch(np.array(lams), np.array(xs), hb, status, message)

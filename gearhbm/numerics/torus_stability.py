@@ -37,6 +37,7 @@ DEFAULT_MARGIN = 1e-3
 MAX_PHASE_STEP = 0.05
 # Commensurate bases with a common period of at most this many mesh-1 cycles get the monodromy.
 MAX_MONODROMY_CYCLES = 64
+MAX_BLOCK_STEPS = 200000         # RK4 steps whose propagators are built at once (~1 KB each per 4x4)
 # RK4 steps per cycle of the monodromy: with the exact dead zone its multipliers converge to first
 # order in the step (g' jumps), about 2 % at 96 steps and 0.4 % at 384 near impacts (tested).
 MONODROMY_STEPS = 384
@@ -152,7 +153,6 @@ def cycle_propagators(solution, excitation, n_cycles: int, steps: int = DEFAULT_
     """(n_cycles, 2L, 2L): the RK4 propagator of the variational equation over each mesh-1 cycle
     from t = 0, at least `steps` steps per cycle (more when h * omega_max > MAX_PHASE_STEP)."""
     ex = excitation
-    L = ex.n_coordinates
     period = 2 * np.pi / solution.Lambda
     # At least `steps` per cycle, and h * omega_max <= MAX_PHASE_STEP for the stiffest mode (the
     # Liouville sum then holds to ~1e-7 at every Lambda; a fixed count per cycle fails at low Lambda).
@@ -160,9 +160,18 @@ def cycle_propagators(solution, excitation, n_cycles: int, steps: int = DEFAULT_
     omega_max = float(np.sqrt(np.max(np.abs(np.linalg.eigvals(ex.W))) * kap_max))
     steps = max(int(steps), int(np.ceil(period * omega_max / MAX_PHASE_STEP)))
     h = period / steps
+    # Blocks of whole cycles, so memory stays bounded however many steps a cycle needs (low Lambda).
+    block = max(1, MAX_BLOCK_STEPS // steps)
+    return np.concatenate([_block_propagators(solution, ex, c0, min(block, n_cycles - c0), steps, h)
+                           for c0 in range(0, n_cycles, block)])
+
+
+def _block_propagators(solution, ex, first: int, n_cycles: int, steps: int, h: float) -> np.ndarray:
+    """The per-cycle propagators of cycles first .. first + n_cycles - 1."""
+    L = ex.n_coordinates
     n_total = n_cycles * steps
     # z and the stiffness at every half step, in one synthesis product (RK4 needs the midpoints).
-    t = np.arange(2 * n_total + 1) * (h / 2)
+    t = np.arange(2 * first * steps, 2 * (first * steps + n_total) + 1) * (h / 2)
     z = solution.samples(t)                                                # L x len(t)
     kg = ex.stiffness_samples(np.outer(t, np.asarray(solution.rates) * solution.Lambda)).T
     for l, j in enumerate(ex.base_of):

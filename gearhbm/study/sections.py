@@ -91,7 +91,8 @@ class StabilitySection:
 
 NI_OPTIONS = option_keys(IntegrationOptions, {
     "rtol": ("CVODES relative tolerance", "(0, 1e-3]"), "atol": ("CVODES absolute tolerance", "> 0"),
-    "transient_periods": ("excitation periods integrated and discarded at each frequency", ">= 0"),
+    "transient_periods": ("excitation periods integrated and discarded at each frequency (the most, with "
+                          "`settle_tol` > 0)", ">= 0"),
     "max_period": ("largest period multiple detected on the Poincare map", "1..256"),
     "period_tol": ("tolerance of the period test, relative to the state scale", "(0, 1)"),
     "record_periods": ("recorded window when no period <= `max_period` is found", ">= 1"),
@@ -100,14 +101,19 @@ NI_OPTIONS = option_keys(IntegrationOptions, {
     "rms_harmonics": ("harmonics in the rms (3 = the paper's)", ">= 1", "`hbm.rms_harmonics`"),
     "rms_orders": ("what the rms sums, as `hbm.rms_orders`", "`mesh`, `fundamental`", "`hbm.rms_orders`"),
     "method": ("CVODES multistep method (the problem is not stiff)", "`adams`, `bdf`"),
-    "max_steps": ("CVODES step limit between two output points", ">= 100")},
+    "max_steps": ("CVODES step limit between two output points", ">= 100"),
+    "settle_tol": ("adaptive transient: stop once the Poincare map has settled, the estimated distance of its "
+                   "last sample from the limit (geometric tail of the period-m differences) <= `settle_tol` x the "
+                   "state scale; `transient_periods` is then the maximum (a motion that never settles runs all "
+                   "of it). 0 = the fixed transient; 5e-8 was measured on the Fig. 2 sweeps (1.4x faster per point, rms "
+                   "within 1.6e-6)", "0 or (0, `period_tol`]")},
     limits={"harmonics": res.ni_harmonics_key, "rms_harmonics": res.ni_harmonics_key,
             "max_steps": res.step_limit_key})
 
 
 # Options that older study files do not have: in to_dict only when they differ from the default,
 # so the config hashes of those studies stay the same.
-NI_NEW_OPTIONS = {"rms_orders": IntegrationOptions.rms_orders}
+NI_NEW_OPTIONS = {"rms_orders": IntegrationOptions.rms_orders, "settle_tol": IntegrationOptions.settle_tol}
 
 
 def _ni_step(name, value, values):
