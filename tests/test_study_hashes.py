@@ -17,7 +17,7 @@ from gearhbm.study.optimization_schema import load_optimization
 
 REPO = Path(__file__).resolve().parents[1]
 STUDIES = sorted(p.parent for p in (REPO / "studies").glob("*/study.toml") if (p.parent / "manifest.json").is_file())
-OK = ("completed", "skipped")
+OK = ("completed", "skipped", "ended_early")     # a branch that ends early is a finished result
 
 
 def manifest(d: Path) -> dict:
@@ -47,7 +47,10 @@ def single_stage_hash(cfg, stage: str, stages: dict) -> str:
         return sha256_text(json.dumps({"direction": stage[3:], "sections": sections, "files": 2}))
     if stage == "verify_ni":
         inputs = stage_inputs(stages, ("ni_up", "ni_down"), (".npz",))
-        return sha256_text(json.dumps({"sections": cfg.section_hash("model", "verification"),
+        h = cfg.hbm      # the AFT rule and the rms definition of [hbm] enter the comparison too
+        return sha256_text(json.dumps({"sections": cfg.section_hash("model", "verification", "stability"),
+                                       "hbm": {"aft": h.aft, "rms_harmonics": h.rms_harmonics,
+                                               "rms_orders": h.rms_orders},
                                        "inputs": dict(sorted(inputs.items()))}))
     if stage == "subharmonics":
         inputs = stage_inputs(stages, ("hbm", "ni_up", "ni_down"), (".csv", ".npz", ".json"))
