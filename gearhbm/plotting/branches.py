@@ -92,7 +92,8 @@ def plot_branch_end(x: float, y: float, status: str, ax=None, labels: bool = Tru
 
 def plot_sweep(sweep, y: str = "p1_rms", ax=None, direction: str | None = None, labels: bool = True,
                markersize: float = 3.5, max_markers: int | None = None):
-    """NI sweep as open markers; points that are not period-1 are drawn as small crosses.
+    """NI sweep as open markers; points that are not period-1 (for a torus sweep: not on the
+    torus) are drawn as small crosses.
 
     max_markers : draw every k-th point so that at most this many markers show (None: all);
         a fine sweep would otherwise hide the HBM lines under its markers.
@@ -106,18 +107,22 @@ def plot_sweep(sweep, y: str = "p1_rms", ax=None, direction: str | None = None, 
     st = NI_STYLE.get(direction, NI_STYLE["up"])
     lam, yv = np.asarray(cols["Lambda"], float), np.asarray(cols[y], float)
     period = np.asarray(cols.get("period", np.ones(len(lam))), float).astype(int)
+    # A torus sweep (multi-frequency study): the open markers are the motions on the torus (a
+    # closed section curve, or a repeating one for commensurate bases), the crosses the others.
+    torus = "on_torus" in cols
+    steady = (np.asarray(cols["on_torus"], float).astype(int) == 1) | (period > 0) if torus else period == 1
     if max_markers and len(lam) > max_markers:
         k = int(np.ceil(len(lam) / max_markers))
-        lam, yv, period = lam[::k], yv[::k], period[::k]
-    p1 = period == 1
-    if p1.any():
-        ax.plot(lam[p1], yv[p1], linestyle="none", marker=st["marker"], markersize=markersize,
+        lam, yv, steady = lam[::k], yv[::k], steady[::k]
+    names = ("on the torus", "off the torus") if torus else (None, "not period-1")
+    if steady.any():
+        ax.plot(lam[steady], yv[steady], linestyle="none", marker=st["marker"], markersize=markersize,
                 markerfacecolor="none", markeredgecolor=NI_COLOR.get(direction, "0.3"), markeredgewidth=0.8,
-                label=st["label"] if labels else None)
-    if (~p1).any():
-        ax.plot(lam[~p1], yv[~p1], linestyle="none", marker=st["other"], markersize=markersize * 0.9,
+                label=(f"{st['label']}, {names[0]}" if names[0] else st["label"]) if labels else None)
+    if (~steady).any():
+        ax.plot(lam[~steady], yv[~steady], linestyle="none", marker=st["other"], markersize=markersize * 0.9,
                 color=NOT_PERIOD1_COLOR, markeredgewidth=0.7,
-                label=f"{st['label']}, not period-1" if labels else None)
+                label=f"{st['label']}, {names[1]}" if labels else None)
     ax.set_xlabel(axis_label("Lambda", words=True))
     ax.set_ylabel(axis_label(y, words=True))
     return ax
