@@ -24,6 +24,20 @@ mesh2_stiffness = [[0.3, 0.0]]
 """
 
 
+# The paper's Table 1 train as dimensional gear data (the [gears] table); no [model] convention.
+TABLE1_GEARS = """[gears]
+base_radius = [0.10, 0.05, 0.10, 0.05]
+inertia = [0.074, 0.0046, 0.0375, 0.0023]
+mesh_stiffness = [5e8, 2.5e8]
+mesh_damping = [2721.0, 1360.0]
+torque = 100.0
+characteristic_length = 30e-6
+backlash = [30e-6, 30e-6]
+mesh1_stiffness = [[0.3, 0.0]]
+mesh2_stiffness = [[0.3, 0.0]]
+"""
+
+
 def coarse_numerics(stop: float = 1.5) -> str:
     """[hbm], [continuation] (Lambda 0.5 to `stop`) and [stability] coarse enough for a test."""
     return f"""

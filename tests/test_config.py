@@ -11,7 +11,7 @@ import pytest
 from gearhbm.study.config import StudyConfig, build_model, load_study, loads_study
 from gearhbm.errors import ConfigError
 from gearhbm.model.parameter_sets import load_parameter_set
-from study_snippets import GEAR_PAIR_MODEL, TWO_MESH_MODEL
+from study_snippets import GEAR_PAIR_MODEL, TABLE1_GEARS, TWO_MESH_MODEL
 
 REPO = Path(__file__).resolve().parents[1]
 # Optimization studies ([design] section) are validated by gearhbm.optimize_cli (test_optimize.py).
@@ -128,24 +128,8 @@ def test_preset_overrides_and_dimensionless_values():
 
 
 def test_gears_table_reproduces_the_preset():
-    text = """
-    [gears]
-    base_radius = [0.10, 0.05, 0.10, 0.05]
-    inertia = [0.074, 0.0046, 0.0375, 0.0023]
-    mesh_stiffness = [5e8, 2.5e8]
-    mesh_damping = [2721.0, 1360.0]
-    torque = 100.0
-    characteristic_length = 30e-6
-    backlash = [30e-6, 30e-6]
-    mesh1_stiffness = [[0.3, 0.0]]
-    mesh2_stiffness = [[0.3, 0.0]]
-    [model]
-    convention = "paper"
-    [continuation]
-    start = 0.2
-    stop = 2.6
-    """
-    cfg = loads_study(textwrap.dedent(text))
+    text = TABLE1_GEARS + '[model]\nconvention = "paper"\n[continuation]\nstart = 0.2\nstop = 2.6\n'
+    cfg = loads_study(text)
     ref = load_parameter_set("al-shyyab-kahraman-2005")
     np.testing.assert_allclose(cfg.params().stiffness, ref.stiffness, rtol=1e-12)
     np.testing.assert_allclose(cfg.params().force, ref.force, rtol=1e-12)

@@ -8,25 +8,12 @@ from gearhbm.io import read_csv
 from gearhbm.model.parameter_sets import trains
 from gearhbm.study.config import StudyConfig, loads_study
 from gearhbm.study.runner import run_study
-from study_snippets import coarse_numerics, write
+from study_snippets import TABLE1_GEARS, coarse_numerics, write
 
 PAPER_TRAIN = trains.toml_snippet("al-shyyab-kahraman-2005")
 
 # The same train as a [gears] table (Table 1), reduced with the physical convention.
-PAPER_GEARS = """[model]
-convention = "physical"
-
-[gears]
-base_radius = [0.10, 0.05, 0.10, 0.05]
-inertia = [0.074, 0.0046, 0.0375, 0.0023]
-mesh_stiffness = [5e8, 2.5e8]
-mesh_damping = [2721.0, 1360.0]
-torque = 100.0
-characteristic_length = 30e-6
-backlash = [30e-6, 30e-6]
-mesh1_stiffness = [[0.3, 0.0]]
-mesh2_stiffness = [[0.3, 0.0]]
-"""
+PAPER_GEARS = '[model]\nconvention = "physical"\n\n' + TABLE1_GEARS
 
 
 def test_train_study_parses_and_normalizes():
