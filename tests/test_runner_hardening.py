@@ -79,17 +79,23 @@ def _kill_one_worker_after_first_case(d: Path, killed: list, before: set) -> Non
 def test_a_killed_worker_costs_only_its_own_case(tmp_path):
     ref = write(tmp_path / "ref", GRID)
     run_study(ref, progress=False, figures=False)
-    d = write(tmp_path / "s", GRID)
-    killed: list = []
-    before = {p.pid for p in multiprocessing.active_children()}
-    watcher = threading.Thread(target=_kill_one_worker_after_first_case, args=(d, killed, before))
-    watcher.start()
-    m = run_study(d, progress=False, jobs=2, figures=False)
-    watcher.join()
-    assert killed
-    cases = {k: v for k, v in m["stages"].items() if k.startswith("case:")}
-    assert len(cases) == len(loads_study(GRID).cases) == 8
-    lost = [k for k, v in cases.items() if v["status"] != "completed"]
+    # The kill lands on a busy worker unless that worker was between cases at that instant (a
+    # loaded machine): then no case is lost and everything completes, and the run is repeated.
+    for attempt in range(4):
+        d = write(tmp_path / f"s{attempt}", GRID)
+        killed: list = []
+        before = {p.pid for p in multiprocessing.active_children()}
+        watcher = threading.Thread(target=_kill_one_worker_after_first_case, args=(d, killed, before))
+        watcher.start()
+        m = run_study(d, progress=False, jobs=2, figures=False)
+        watcher.join()
+        assert killed
+        cases = {k: v for k, v in m["stages"].items() if k.startswith("case:")}
+        assert len(cases) == len(loads_study(GRID).cases) == 8
+        lost = [k for k, v in cases.items() if v["status"] != "completed"]
+        if lost:
+            break
+        assert m["status"] == "completed" and result_files(d) == result_files(ref)
     assert len(lost) == 1, {k: (v["status"], v.get("error")) for k, v in cases.items()}
     assert cases[lost[0]]["status"] == "failed" and "worker died" in cases[lost[0]]["error"]
     assert m["status"] == "failed"
