@@ -133,6 +133,12 @@ class TorusSolution:
                 break
         return np.sqrt(total)
 
+    def own_order_rms(self, base_of, n_harmonics: int = 3) -> np.ndarray:
+        """(L,) each coordinate's :meth:`mesh_order_rms` at the orders of its own base
+        (``TorusExcitation.base_of``; a shaft element, with no base, at those of base 1)."""
+        return np.array([self.mesh_order_rms(0 if base is None else base, n_harmonics)[l]
+                         for l, base in enumerate(base_of)])
+
     def true_rms(self) -> np.ndarray:
         """sqrt(sum_k A_k^2 / 2) over every vector k: the rms of the fluctuation."""
         amps = self.basis.amplitudes(self.coefficients())

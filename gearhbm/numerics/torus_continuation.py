@@ -61,11 +61,13 @@ class TorusBranch:
         ex = self.hb.excitation
         cols = {self.parameter: np.asarray(self.Lambda, float)}
         pts = [self.point(i) for i in range(len(self))]
-        for l, base in enumerate(ex.base_of):
-            b = 0 if base is None else base
-            cols[f"p{l + 1}_rms"] = np.array([p.mesh_order_rms(b, n_harmonics)[l] for p in pts])
-            cols[f"p{l + 1}_rms_true"] = np.array([p.true_rms()[l] for p in pts])
-            cols[f"p{l + 1}_mean"] = np.array([p.mean()[l] for p in pts])
+        rms = np.array([p.own_order_rms(ex.base_of, n_harmonics) for p in pts]).reshape(len(pts), ex.n_coordinates)
+        true = np.array([p.true_rms() for p in pts]).reshape(rms.shape)
+        mean = np.array([p.mean() for p in pts]).reshape(rms.shape)
+        for l in range(ex.n_coordinates):
+            cols[f"p{l + 1}_rms"] = rms[:, l]
+            cols[f"p{l + 1}_rms_true"] = true[:, l]
+            cols[f"p{l + 1}_mean"] = mean[:, l]
         if self.stability:
             cols["stable"] = np.array([-1 if s.stable is None else int(s.stable) for s in self.stability])
             cols["lyapunov_max"] = np.array([s.largest for s in self.stability])

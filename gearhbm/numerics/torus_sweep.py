@@ -98,8 +98,8 @@ def ni_from_torus(hb: MultiFrequencyHB, solution, options: TorusSweepOptions | N
     if len(ex.rates) < 2:
         raise ArgumentError("hb", ex.rates, "two or more base frequencies (a torus)")
     settle, record, grid = _integrators(ex, opts, hb.smoothing)
-    rms = [solution.mesh_order_rms(0 if base is None else base)[l] for l, base in enumerate(ex.base_of)]
-    return _ni_from_torus(solution, solution.Lambda, 0.0, hb, ex, opts, settle, record, grid, rms)
+    return _ni_from_torus(solution, solution.Lambda, 0.0, hb, ex, opts, settle, record, grid,
+                          solution.own_order_rms(ex.base_of))
 
 
 def _ni_from_torus(sol, lam, s0, hb, ex, opts, settle, record, grid, hb_rms) -> tuple:
@@ -120,9 +120,12 @@ def _ni_from_torus(sol, lam, s0, hb, ex, opts, settle, record, grid, hb_rms) -> 
     stays = (_period(section, opts.max_period, opts.period_tol) > 0
              or torus_test(section, t[spc - 1::spc], lam, ex.rates[1]).on_torus)
     fit = fit_torus(t, X[:L], hb.basis, ex.rates, lam)
-    rms = [fit.mesh_order_rms(0 if base is None else base)[l] for l, base in enumerate(ex.base_of)]
-    diff = max(abs(a / b - 1) for a, b in zip(hb_rms, rms) if b > 0)
-    return int(stays), float(diff)
+    return int(stays), float(_max_rel_diff(hb_rms, fit.own_order_rms(ex.base_of)))
+
+
+def _max_rel_diff(hb_rms, ni_rms) -> float:
+    """The largest |HB / NI - 1| over the coordinates whose NI rms is nonzero."""
+    return max(abs(a / b - 1) for a, b in zip(hb_rms, ni_rms) if b > 0)
 
 
 def _period(section: np.ndarray, max_period: int, tol: float) -> int:
@@ -178,17 +181,15 @@ def sweep_torus(hb: MultiFrequencyHB, lams, options: TorusSweepOptions | None = 
         cols["on_torus"].append(int(curve.on_torus) if curve is not None else 0)
         cols["curve_jump"].append(curve.largest_jump if curve is not None else np.nan)
         cols["fit_misfit"].append(fit.residual_norm)
-        ni_rms = []
-        for l, base in enumerate(ex.base_of):
-            r = fit.mesh_order_rms(0 if base is None else base)[l]
-            ni_rms.append(r)
-            cols[f"p{l + 1}_rms"].append(r)
-            cols[f"p{l + 1}_rms_true"].append(fit.true_rms()[l])
-            cols[f"p{l + 1}_mean"].append(fit.mean()[l])
+        ni_rms, ni_true, ni_mean = fit.own_order_rms(ex.base_of), fit.true_rms(), fit.mean()
+        for l in range(L):
+            cols[f"p{l + 1}_rms"].append(ni_rms[l])
+            cols[f"p{l + 1}_rms_true"].append(ni_true[l])
+            cols[f"p{l + 1}_mean"].append(ni_mean[l])
         try:
             sol = hb.solve(lam, x0=fit.x)
-            hb_rms = [sol.mesh_order_rms(0 if base is None else base)[l] for l, base in enumerate(ex.base_of)]
-            diff = max(abs(a / b - 1) for a, b in zip(hb_rms, ni_rms) if b > 0)
+            hb_rms = sol.own_order_rms(ex.base_of)
+            diff = _max_rel_diff(hb_rms, ni_rms)
             st = torus_point_stability(sol, ex, cycles=100).stable if stability else None
         except ConvergenceError:
             hb_rms, diff, st = [np.nan] * L, np.nan, None

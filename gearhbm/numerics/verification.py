@@ -13,7 +13,7 @@ import numpy as np
 from gearhbm.errors import ConvergenceError
 from gearhbm.numerics.floquet import Floquet, FloquetOptions
 from gearhbm.numerics.hbm import HarmonicBalance
-from gearhbm.results.records import SweepResult, mesh_order_rms
+from gearhbm.results.records import SweepResult
 
 
 def compare_with_ni(model, sweep: SweepResult, harmonics: int = 9, time_points: int = 1024,
@@ -23,7 +23,6 @@ def compare_with_ni(model, sweep: SweepResult, harmonics: int = 9, time_points: 
     period-1 NI point; the rms of both by the same rule (``rms_harmonics``, ``rms_orders``,
     as :func:`gearhbm.results.mesh_order_rms`)."""
     hb = HarmonicBalance(model, harmonics, time_points, aft=aft)
-    grid = model.params.rms_grid() if rms_orders == "mesh" else None
     floq = Floquet(model, hb.R, options=stability or FloquetOptions())
     cols = {k: [] for k in ("Lambda", "direction", "hb_converged", "hb_stable")}
     L = model.n_mesh
@@ -37,7 +36,7 @@ def compare_with_ni(model, sweep: SweepResult, harmonics: int = 9, time_points: 
         try:
             sol = hb.solve(float(Lam), x0=x0)
             fr = floq.analyse(sol.x, sol.P)
-            ok, stable, rms, mean = True, fr.stable, mesh_order_rms(sol.amplitudes(), grid, rms_harmonics), sol.mean()
+            ok, stable, rms, mean = True, fr.stable, sol.rms(rms_harmonics, rms_orders), sol.mean()
         except ConvergenceError:
             ok, stable, rms, mean = False, False, np.full(L, np.nan), np.full(L, np.nan)
         cols["Lambda"].append(float(Lam))

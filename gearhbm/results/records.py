@@ -43,8 +43,8 @@ def mesh_order_rms(amps: np.ndarray, grid=None, n_harmonics: int = 3, period_mul
     if grid is None:
         return paper_rms(amps, n_harmonics * period_multiple)
     a = np.asarray(amps, dtype=float)
-    out = [np.sqrt(np.sum(a[..., l, s - 1:n_harmonics * u * period_multiple:s] ** 2, axis=-1))
-           for l, (s, u) in enumerate(grid)]
+    bins = rms_bins(grid, a.shape[-2], n_harmonics, period_multiple, a.shape[-1])
+    out = [np.sqrt(np.sum(a[..., l, b.start - 1:b.stop - 1:b.step] ** 2, axis=-1)) for l, b in enumerate(bins)]
     return np.stack(out, axis=-1)
 
 
