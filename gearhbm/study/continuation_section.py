@@ -15,11 +15,10 @@ from gearhbm import validation as v
 from gearhbm.errors import ConfigError
 from gearhbm.numerics.continuation import START_FROM, ContinuationOptions
 from gearhbm.study import resources as res
-from gearhbm.study.schema import Key, build_options, keys_to_dict, option_keys, parse_keys, section
+from gearhbm.study.schema import (Key, build_options, keys_to_dict, option_keys, options_to_dict, parse_keys,
+                                  section)
 
 LAMBDA_NAMES = ("Lambda", "Omega")
-# Options that older study files do not have: in to_dict only when they differ from the default.
-NEW_OPTIONS = {"reversal": ContinuationOptions.reversal}
 
 
 # The forms of a continuation parameter's name (which of them the model has is checked with it).
@@ -61,7 +60,8 @@ CONTINUATION_OPTIONS = option_keys(ContinuationOptions, {
                  "the range \\|stop - start\\| (NLvib's reversal allowance). 0: it ends at its first step behind "
                  "the start. A branch that starts on an overhang may need it to turn back and come forward "
                  "past the fold", "[0, 1]")},
-    limits={"max_newton": res.max_newton_key})
+    limits={"max_newton": res.max_newton_key},
+    omit_default=("reversal",))         # newer than the first study files: their hashes stay
 
 
 @section("continuation", (
@@ -110,8 +110,7 @@ class ContinuationSection:
         return cls(**values, options=opts)
 
     def to_dict(self) -> dict:
-        opts = {k: x for k, x in self.options.items() if not (k in NEW_OPTIONS and x == NEW_OPTIONS[k])}
-        return {**keys_to_dict(self.FIELDS, self), **opts}
+        return {**keys_to_dict(self.FIELDS, self), **options_to_dict(self.OPTIONS, self.options)}
 
     def make_options(self) -> ContinuationOptions:
         """The ContinuationOptions of this section."""

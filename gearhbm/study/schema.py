@@ -175,12 +175,13 @@ def renamed(err: ArgumentError, mapping: dict, prefix: str | None = None) -> Con
 
 
 # --- sections whose keys are the fields of a library options class ---------------------------------
-def option_keys(cls, docs: dict, limits: dict | None = None) -> tuple:
+def option_keys(cls, docs: dict, limits: dict | None = None, omit_default: tuple = ()) -> tuple:
     """Keys of the TOML-representable fields of a dataclass of options, with declared docs.
 
     `docs` maps a field to its doc text, or to ``(doc, valid_doc)`` or ``(doc, valid_doc,
     default_doc)``. The library class keeps its defaults and checks its ranges; `limits` maps
-    a field to its resource limit (``Key.limit``).
+    a field to its resource limit (``Key.limit``); the fields in `omit_default` (options older
+    study files do not have) get ``Key.omit_default``, see :func:`options_to_dict`.
     """
     limits = limits or {}
     out = []
@@ -200,8 +201,15 @@ def option_keys(cls, docs: dict, limits: dict | None = None) -> tuple:
         typ = ("boolean" if isinstance(default, bool) else "integer" if isinstance(default, int) else
                "number" if isinstance(default, float) else "string" if isinstance(default, str) else "any")
         out.append(Key(f.name, typ, default, doc, parse=_typed(typ), valid_doc=valid, default_doc=default_doc,
-                       limit=limits.get(f.name)))
+                       limit=limits.get(f.name), omit_default=f.name in omit_default))
     return tuple(out)
+
+
+def options_to_dict(keys, options: dict) -> dict:
+    """The normalized options of a section: each ``omit_default`` key left out at its default,
+    so adding an option keeps the config hashes of older studies."""
+    omit = {k.name: k.default for k in keys if k.omit_default}
+    return {k: x for k, x in options.items() if not (k in omit and x == omit[k])}
 
 
 def _typed(typ: str):

@@ -19,7 +19,7 @@ from gearhbm.numerics.integrate import IntegrationOptions
 from gearhbm.study import resources as res
 from gearhbm.study.continuation_section import LAMBDA_NAMES, ContinuationSection
 from gearhbm.study.hbm_section import HbmSection  # noqa: F401 (the [hbm] section, re-exported)
-from gearhbm.study.schema import Key, build_options, keys_to_dict, option_keys, parse_keys, section
+from gearhbm.study.schema import Key, build_options, keys_to_dict, option_keys, options_to_dict, parse_keys, section
 
 STUDY_KINDS = ("single", "cases", "bifurcation")
 FIGURE_KINDS = ("rms", "mean", "harmonics")
@@ -108,12 +108,8 @@ NI_OPTIONS = option_keys(IntegrationOptions, {
                    "of it). 0 = the fixed transient; 5e-8 was measured on the Fig. 2 sweeps (1.4x faster per point, rms "
                    "within 1.6e-6)", "0 or (0, `period_tol`]")},
     limits={"harmonics": res.ni_harmonics_key, "rms_harmonics": res.ni_harmonics_key,
-            "max_steps": res.step_limit_key})
-
-
-# Options that older study files do not have: in to_dict only when they differ from the default,
-# so the config hashes of those studies stay the same.
-NI_NEW_OPTIONS = {"rms_orders": IntegrationOptions.rms_orders, "settle_tol": IntegrationOptions.settle_tol}
+            "max_steps": res.step_limit_key},
+    omit_default=("rms_orders", "settle_tol"))   # newer than the first study files: their hashes stay
 
 
 def _ni_step(name, value, values):
@@ -160,8 +156,7 @@ class NiSection:
         return cls(**values, options=opts)
 
     def to_dict(self) -> dict:
-        opts = {k: x for k, x in self.options.items() if not (k in NI_NEW_OPTIONS and x == NI_NEW_OPTIONS[k])}
-        return {**keys_to_dict(self.FIELDS, self), **opts}
+        return {**keys_to_dict(self.FIELDS, self), **options_to_dict(self.OPTIONS, self.options)}
 
     @property
     def directions(self) -> tuple:
