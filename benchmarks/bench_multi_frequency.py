@@ -10,7 +10,8 @@ the previous one, as a sweep does), stable parts of the response away from the f
 
 Reports the build time of each, the mean time per point of the Newton solve and of the
 stability decision (period-one: Floquet monodromy over 23 mesh cycles; multi-frequency:
-Lyapunov exponents over 100 mesh cycles), their ratio, and the agreement of the rms at each
+Lyapunov exponents over 100 mesh cycles, and the torus monodromy over the 23-cycle common
+period that the 37/23 study uses), their ratios, and the agreement of the rms at each
 mesh's own orders. Run it on a quiet machine with OPENBLAS_NUM_THREADS=1 (on a loaded machine a
 multi-threaded OpenBLAS spends 10-50x longer in these small solves), and read the ratios.
 """
@@ -30,7 +31,7 @@ from gearhbm.model.parameter_sets import load_parameter_set
 from gearhbm.numerics.floquet import Floquet
 from gearhbm.numerics.hbm import HarmonicBalance
 from gearhbm.numerics.multi_frequency import MultiFrequencyHB
-from gearhbm.numerics.torus_stability import lyapunov_exponents
+from gearhbm.numerics.torus_stability import lyapunov_exponents, monodromy_stability
 
 Z2, Z3 = 37, 23
 SEGMENTS = (np.round(np.arange(0.30, 0.801, 0.05), 4), np.round(np.arange(2.40, 1.399, -0.10), 4))
@@ -83,8 +84,13 @@ def main() -> None:
         t = time.perf_counter()
         ly = lyapunov_exponents(sm, mf.excitation, cycles=100)
         tl = time.perf_counter() - t
+        t = time.perf_counter()
+        mo = monodromy_stability(sm, mf.excitation, Z3)
+        tm = time.perf_counter() - t
         stab.append({"Lambda": lam, "floquet_s": tf, "lyapunov_s": tl, "floquet_stable": bool(fr.stable),
-                     "lyapunov_stable": ly.stable, "lyapunov_max": ly.largest, "liouville_error": ly.liouville_error})
+                     "lyapunov_stable": ly.stable, "lyapunov_max": ly.largest, "liouville_error": ly.liouville_error,
+                     "monodromy_s": tm, "monodromy_stable": mo.stable, "monodromy_mu_abs_max": float(abs(mo.multipliers[0])),
+                     "floquet_mu_abs_max": float(fr.mu_abs_max), "monodromy_liouville_error": mo.liouville_error})
     summary = {
         "load_average_1min": load, "period_one": {"R": p1.R, "Q": p1.Q, "unknowns": p1.n, "build_s": build_p1,
                                                   "solve_s_per_point": float(np.mean(t_p1))},
@@ -102,7 +108,9 @@ def main() -> None:
           f"{np.mean(t_mf) * 1e3:.1f} ms per point  -> {summary['solve_ratio']:.1f}x")
     for s in stab:
         print(f"stability at Lambda={s['Lambda']}: Floquet {s['floquet_s']:.2f} s ({s['floquet_stable']}), "
-              f"Lyapunov {s['lyapunov_s']:.2f} s ({s['lyapunov_stable']}, Liouville {s['liouville_error']:.1e})")
+              f"Lyapunov {s['lyapunov_s']:.2f} s ({s['lyapunov_stable']}, Liouville {s['liouville_error']:.1e}), "
+              f"torus monodromy {s['monodromy_s']:.2f} s ({s['monodromy_stable']}, max|mu| {s['monodromy_mu_abs_max']:.4f} "
+              f"against Floquet's {s['floquet_mu_abs_max']:.4f}, Liouville {s['monodromy_liouville_error']:.1e})")
     print(f"largest rms difference over {len(rows)} points: {summary['max_rel_diff_rms']:.2e}")
     for r in rows:
         print(f"  Lambda {r['Lambda']:.2f}: {r['max_rel_diff']:.1e}")
