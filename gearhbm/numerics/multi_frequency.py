@@ -27,6 +27,7 @@ import numpy as np
 from gearhbm.errors import ArgumentError, ConvergenceError
 from gearhbm.model.clearance import dead_zone
 from gearhbm.numerics import torus_parameters
+from gearhbm.numerics.hb_functions import BufferedCall
 from gearhbm.numerics.torus_basis import TorusBasis
 
 # Two base frequencies closer than this (in units of Lambda) are one base.
@@ -158,7 +159,7 @@ class TorusSolution:
         out = np.empty((c.shape[0], t.size))
         for i in range(0, t.size, SAMPLE_BLOCK):       # blocks: a long record never needs a huge E
             th = np.outer(t[i:i + SAMPLE_BLOCK] * self.Lambda, self.rates)
-            out[:, i:i + SAMPLE_BLOCK] = c @ self.basis.synthesis_matrix(th).T
+            out[:, i:i + SAMPLE_BLOCK] = self.basis.evaluate(c, th)
         return out
 
 
@@ -211,6 +212,10 @@ class MultiFrequencyHB:
         self.nc = self.basis.n_coefficients
         self.n = self.L * self.nc
         self._functions = self._build()
+        # Preallocated NumPy buffers: converting a 162 x 162 DM costs more than evaluating it.
+        n_in = [self.n, 1] + ([] if self.parameter == "Lambda" else [1])
+        self._res_call = BufferedCall(self._functions[0], n_in, [self.n])
+        self._jac_call = BufferedCall(self._functions[1], n_in, [self.n, self.n * self.n, self.n])
 
     # --- construction ---------------------------------------------------------------------------
     def force_coefficients(self) -> np.ndarray:
@@ -277,14 +282,28 @@ class MultiFrequencyHB:
         Phi, (t_rows, t_cols, t_vals, t_nr, t_nc) = basis.product_operator()
         T = ca.DM(ca.Sparsity.triplet(t_nr, t_nc, t_rows.tolist(), t_cols.tolist()), t_vals)
         wc = ca.mtimes(ca.DM(Phi), kap * slope)                               # n_m x L
-        blocks = [ca.reshape(ca.mtimes(T, wc[:, l]), nc, nc) for l in range(L)]
-        M = ca.horzcat(*blocks)
-        Jx = (ca.kron(ca.DM.eye(L), lam**2 * D2) + ca.kron(C, lam * D)
-              + ca.kron(W, ca.DM.ones(nc, nc)) * ca.repmat(M, L, 1))
-        Jx = Jx * ca.repmat(ca.repmat(s, L, 1), 1, self.n)
+        # Block (i, j) of the row-scaled Jacobian: s * (delta_ij lam^2 D^2 + C_ij lam D + W_ij B_j).
+        # The row scale goes on each B_j once and on the sparse D, D^2; the blocks are joined once
+        # (a kron with ones and a repmat of all L^2 blocks cost as much as the products above).
+        rows = ca.repmat(s, 1, nc)
+        scaled = [ca.reshape(ca.mtimes(T, wc[:, l]), nc, nc) * rows for l in range(L)]
+        sD = ca.mtimes(ca.diag(s * lam), ca.DM(ca.sparsify(D)))
+        sD2 = ca.diag(s * lam**2 * ca.DM(np.diag(D_np @ D_np)))
+        blocks = [[None] * L for _ in range(L)]
+        for i in range(L):
+            for j in range(L):
+                blk = ca.MX(nc, nc)
+                if float(ex.W[i, j]) != 0.0:
+                    blk = float(ex.W[i, j]) * scaled[j]
+                if i == j:
+                    blk = blk + sD2
+                if not (C[i, j].is_zero() if isinstance(C, ca.DM) else False):
+                    blk = blk + C[i, j] * sD
+                blocks[i][j] = blk
+        Jx = ca.densify(ca.blockcat(blocks))
         if self.parameter != "Lambda":
             return (ca.Function("mf_residual", [x, lam, p], [res]),
-                    ca.Function("mf_jacobian", [x, lam, p], [res, Jx, ca.jacobian(res, p)]))
+                    ca.Function("mf_jacobian", [x, lam, p], [res, Jx, ca.densify(ca.jacobian(res, p))]))
         return (ca.Function("mf_residual", [x, lam], [res]),
                 ca.Function("mf_jacobian", [x, lam], [res, Jx, dres_dlam]))
 
@@ -294,12 +313,12 @@ class MultiFrequencyHB:
 
     def residual(self, x, Lambda: float) -> np.ndarray:
         """r(x) at Lambda (or, for another `parameter`, at that parameter's value)."""
-        return np.asarray(self._functions[0](x, *self._args(Lambda))).ravel()
+        return self._res_call(x, *self._args(Lambda))[0]
 
     def jacobian(self, x, Lambda: float):
         """(residual, d r/d x, d r/d Lambda), exact; d r/d parameter for another `parameter`."""
-        r, J, dl = self._functions[1](x, *self._args(Lambda))
-        return np.asarray(r).ravel(), np.asarray(J), np.asarray(dl).ravel()
+        r, J, dl = self._jac_call(x, *self._args(Lambda))
+        return r, J.reshape(self.n, self.n, order="F"), dl     # CasADi is column-major
 
     def mesh_frequency(self, value: float) -> float:
         """Lambda of a point whose continuation value is `value`."""

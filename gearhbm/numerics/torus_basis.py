@@ -110,6 +110,26 @@ class TorusBasis:
         E[:, 2::2] = phase.imag
         return E
 
+    def evaluate(self, coefficients: np.ndarray, angles: np.ndarray) -> np.ndarray:
+        """z (L x N) of coefficient rows (L x n_coefficients) at base angles (N x d).
+
+        The same numbers as ``coefficients @ synthesis_matrix(angles).T`` (to round-off), several
+        times faster on long records: a_k cos + b_k sin = Re((a_k - i b_k) exp(i k . theta)), and the
+        sum over k factors base by base, so each base costs one product with its 2 R_j + 1 powers of
+        exp(i theta_j) (from one exponential per sample) instead of a product per vector k.
+        """
+        c = np.atleast_2d(np.asarray(coefficients, dtype=float))
+        th = np.atleast_2d(np.asarray(angles, dtype=float))
+        sizes = tuple(2 * r + 1 for r in self.R)
+        G = np.zeros((c.shape[0],) + sizes, dtype=complex)          # coefficient of each vector k
+        G[(slice(None),) + tuple(self.orders[:, j] + r for j, r in enumerate(self.R))] = \
+            c[:, 1::2] - 1j * c[:, 2::2]
+        X = None
+        for j in reversed(range(self.d)):        # contract the last base first: L x ... x N
+            Pj = _powers(th[:, j], self.R[j])                         # N x (2 R_j + 1)
+            X = np.tensordot(G, Pj, axes=([-1], [1])) if X is None else np.einsum("...an,na->...n", X, Pj)
+        return c[:, :1] + X.real
+
     def analysis_matrix(self) -> np.ndarray:
         """A with A @ E = I on the grid: the exact projection onto the basis (orthogonal grid)."""
         E = self.synthesis_matrix()
@@ -206,3 +226,14 @@ class TorusBasis:
             m, is_sin = np.array(key[0]), key[1]
             Phi[col] = np.sin(th @ m) if is_sin else np.cos(th @ m)
         return Phi, (rows, cols, vals, n_rows, len(table))
+
+
+def _powers(theta: np.ndarray, r: int) -> np.ndarray:
+    """exp(i m theta) for m = -r..r (N x (2r + 1)): one exponential, then products and conjugates."""
+    u = np.exp(1j * theta)
+    P = np.empty((theta.size, 2 * r + 1), dtype=complex)
+    P[:, r] = 1.0
+    for m in range(1, r + 1):
+        P[:, r + m] = P[:, r + m - 1] * u
+    P[:, :r] = np.conj(P[:, :r:-1])
+    return P

@@ -18,6 +18,7 @@ import numpy as np
 
 from gearhbm.errors import ArgumentError, ConvergenceError
 from gearhbm.results.status import Status
+from gearhbm.numerics.correctors import unit_tangent_of
 from gearhbm.numerics.multi_frequency import MultiFrequencyHB, TorusSolution
 from gearhbm.numerics.torus_stability import torus_point_stability
 
@@ -84,7 +85,7 @@ def _bordered_newton(hb, x, lam, tangent, y_pred, tol, max_iter):
         r, J, dl = hb.jacobian(x, lam)
         arc = float(tangent @ (np.append(x, lam) - y_pred))
         if np.linalg.norm(r) <= tol and abs(arc) <= tol:
-            return x, lam, it
+            return x, lam, it, (J, dl)       # the Jacobian at the point: the tangent's system
         if it == max_iter:
             break
         M = np.zeros((n + 1, n + 1))
@@ -97,22 +98,16 @@ def _bordered_newton(hb, x, lam, tangent, y_pred, tol, max_iter):
     raise ConvergenceError("corrector did not converge")
 
 
-def _tangent(hb, x, lam, previous):
+def _tangent(hb, x, lam, previous, jacobian=None):
     """Unit tangent of the branch at (x, lam): the null vector of [dr/dx, dr/dLambda], oriented
     along `previous` (a secant would lag behind a sharply curving branch near a fold, and its
-    predictor then lands too far for the corrector's acceptance rule)."""
-    _, J, dl = hb.jacobian(x, lam)
-    n = hb.n
-    M = np.zeros((n + 1, n + 1))
-    M[:n, :n], M[:n, n], M[n] = J, dl, previous
-    rhs = np.zeros(n + 1)
-    rhs[n] = 1.0
+    predictor then lands too far for the corrector's acceptance rule). `jacobian`: (dr/dx,
+    dr/dLambda) at that point when the caller has them."""
+    J, dl = hb.jacobian(x, lam)[1:] if jacobian is None else jacobian
     try:
-        t = np.linalg.solve(M, rhs)
+        return unit_tangent_of(np.hstack([J, dl[:, None]]), previous)
     except np.linalg.LinAlgError:
         return previous
-    t /= np.linalg.norm(t)
-    return t if t @ previous >= 0 else -t
 
 
 def trace(hb: MultiFrequencyHB, start: float, stop: float, ds: float = 0.01, ds_min: float = 1e-5,
@@ -161,7 +156,7 @@ def trace(hb: MultiFrequencyHB, start: float, stop: float, ds: float = 0.01, ds_
         while True:
             y_pred = y + ds * tangent
             try:
-                x_new, lam_new, nit = _bordered_newton(hb, y_pred[:-1], y_pred[-1], tangent, y_pred, tol, 8)
+                x_new, lam_new, nit, jac = _bordered_newton(hb, y_pred[:-1], y_pred[-1], tangent, y_pred, tol, 8)
                 y_new = np.append(x_new, lam_new)
                 if np.linalg.norm(y_new - y_pred) <= MAX_CORRECTION * ds and (lam_new > 0 or not in_lambda):
                     break
@@ -173,7 +168,7 @@ def trace(hb: MultiFrequencyHB, start: float, stop: float, ds: float = 0.01, ds_
         if ds < ds_min:
             status, message = Status.STEP_TOO_SMALL, f"step below ds_min = {ds_min:g} at {hb.parameter} = {lams[-1]:.6g}"
             break
-        tangent = _tangent(hb, x_new, lam_new, tangent)
+        tangent = _tangent(hb, x_new, lam_new, tangent, jac)
         xs.append(x_new)
         lams.append(float(lam_new))
         if callback is not None:
