@@ -190,3 +190,15 @@ def test_a_torus_branch_passes_its_fold_and_its_middle_is_unstable():
         t = np.arange(250.0, 400.0, 0.05)
         drift = np.abs(sol.sol(t)[:2] - p.samples(t)).max() / np.abs(p.samples(t) - p.mean()[:, None]).max()
         assert (drift < 2e-2) == expect, (i, drift)
+
+
+@pytest.mark.parametrize("R, truncation", [([4, 4], "box"), ([13, 7], "box"), ([5, 3, 2], "diamond"),
+                                           ([6], "box"), ([3, 5, 2], "box")])
+def test_factorised_evaluation_equals_the_synthesis_matrix(R, truncation):
+    """TorusBasis.evaluate (base by base, powers of one exponential) against E @ c, at long times."""
+    b = TorusBasis(R, [2 * r + 3 for r in R], truncation)
+    rng = np.random.default_rng(len(R))
+    c = rng.normal(size=(3, b.n_coefficients))
+    th = rng.uniform(0, 2 * np.pi * 50, size=(500, len(R)))
+    ref = c @ b.synthesis_matrix(th).T
+    assert np.max(np.abs(b.evaluate(c, th) - ref)) < 1e-12 * np.max(np.abs(ref))
