@@ -25,6 +25,7 @@ import numpy as np
 from gearhbm.errors import ArgumentError, ConvergenceError
 from gearhbm.model.clearance import dead_zone
 from gearhbm.numerics.multi_frequency import MultiFrequencyHB
+from gearhbm.numerics.phase_locked import LockedHB
 from gearhbm.numerics.torus_record import fit_torus, torus_test
 from gearhbm.numerics.torus_stability import torus_point_stability
 
@@ -141,7 +142,7 @@ def _period(section: np.ndarray, max_period: int, tol: float) -> int:
 
 
 def sweep_torus(hb: MultiFrequencyHB, lams, options: TorusSweepOptions | None = None, y0=None,
-                callback=None, stability: bool = True) -> dict:
+                callback=None, stability: bool = True, locked: LockedHB | None = None) -> dict:
     """NI at each Lambda of `lams` (in that order), with the HB point started from its record.
 
     Returns columns: Lambda, period, on_torus, curve_jump, fit_misfit; per coordinate l,
@@ -151,6 +152,11 @@ def sweep_torus(hb: MultiFrequencyHB, lams, options: TorusSweepOptions | None = 
     where NI is off the torus but that HB point is stable, NI is run again from the HB torus:
     coexist_on_torus (1: it stays on a torus, the two motions coexist; 0: it leaves; -1: not run)
     and coexist_max_rel_diff (its rms against HB's).
+
+    `locked` (a :class:`~gearhbm.numerics.phase_locked.LockedHB`): where the torus solve fails and
+    NI is periodic, the motion is phase-locked; period-one HB on the common fundamental is solved
+    from the record instead, its rms and stability go in the hb columns, NI's rms is taken from
+    one record period, and the column hb_locked (only with `locked`) is 1 (0 elsewhere).
     """
     opts = options or TorusSweepOptions()
     ex = hb.excitation
@@ -158,7 +164,7 @@ def sweep_torus(hb: MultiFrequencyHB, lams, options: TorusSweepOptions | None = 
     settle, record, grid = _integrators(ex, opts, hb.smoothing)   # the HB's dead zone (exact or smoothed)
     y = np.concatenate([hb.static_guess().reshape(L, -1)[:, 0], np.zeros(L)]) if y0 is None else np.asarray(y0, float)
     cols: dict = {k: [] for k in ("Lambda", "period", "on_torus", "curve_jump", "fit_misfit", "hb_max_rel_diff",
-                                  "hb_stable", "coexist_on_torus", "coexist_max_rel_diff")}
+                                  "hb_stable", "hb_locked", "coexist_on_torus", "coexist_max_rel_diff")}
     for l in range(L):
         for k in ("rms", "rms_true", "mean"):
             cols[f"p{l + 1}_{k}"] = []
@@ -182,10 +188,7 @@ def sweep_torus(hb: MultiFrequencyHB, lams, options: TorusSweepOptions | None = 
         cols["curve_jump"].append(curve.largest_jump if curve is not None else np.nan)
         cols["fit_misfit"].append(fit.residual_norm)
         ni_rms, ni_true, ni_mean = fit.own_order_rms(ex.base_of), fit.true_rms(), fit.mean()
-        for l in range(L):
-            cols[f"p{l + 1}_rms"].append(ni_rms[l])
-            cols[f"p{l + 1}_rms_true"].append(ni_true[l])
-            cols[f"p{l + 1}_mean"].append(ni_mean[l])
+        is_locked = 0
         try:
             sol = hb.solve(lam, x0=fit.x)
             hb_rms = sol.own_order_rms(ex.base_of)
@@ -193,6 +196,18 @@ def sweep_torus(hb: MultiFrequencyHB, lams, options: TorusSweepOptions | None = 
             st = torus_point_stability(sol, ex, cycles=100).stable if stability else None
         except ConvergenceError:
             hb_rms, diff, st = [np.nan] * L, np.nan, None
+            if locked is not None and period > 0:
+                try:
+                    lp = locked.solve(lam, t, X[:L], period, spc)
+                    hb_rms, ni_rms, is_locked = lp.hb_rms, lp.ni_rms, 1
+                    diff, st = _max_rel_diff(hb_rms, ni_rms), (lp.stable if stability else None)
+                except ConvergenceError:
+                    pass
+        for l in range(L):
+            cols[f"p{l + 1}_rms"].append(ni_rms[l])
+            cols[f"p{l + 1}_rms_true"].append(ni_true[l])
+            cols[f"p{l + 1}_mean"].append(ni_mean[l])
+        cols["hb_locked"].append(is_locked)
         cols["hb_stable"].append(-1 if st is None else int(st))
         # NI off the torus while HB finds a stable one: two motions coexist, or HB is wrong. NI
         # started on the HB torus tells which (1: it stays on a torus, 0: it leaves; -1 not run).
@@ -206,4 +221,6 @@ def sweep_torus(hb: MultiFrequencyHB, lams, options: TorusSweepOptions | None = 
         cols["hb_max_rel_diff"].append(diff)
         if callback is not None:
             callback(i + 1, float(lam))
+    if locked is None:
+        del cols["hb_locked"]
     return {k: np.asarray(v) for k, v in cols.items()}

@@ -191,6 +191,7 @@ class StudyConfig:
         from gearhbm.numerics.torus_basis import TorusBasis
         from gearhbm.numerics.multi_frequency import COMMENSURATE, torus_excitation
         from gearhbm.numerics.torus_parameters import ALIASES as TORUS_ALIASES, TORUS_PARAMETERS
+        from gearhbm.numerics.torus_stability import common_cycles
         if self.kind != "single":
             raise ConfigError("hbm.method", self.hbm.method, 'period_one in a multi-case or bifurcation study '
                               '(multi_frequency runs single studies)')
@@ -219,6 +220,10 @@ class StudyConfig:
             basis = TorusBasis(list(R), list(Q), self.hbm.truncation)
         except ArgumentError as err:
             raise in_section(err, "hbm", ("harmonics", "time_points")) from None
+        if self.hbm.locked_harmonics and common_cycles(ex.rates) is None:
+            raise ConfigError("hbm.locked_harmonics", self.hbm.locked_harmonics, "0 (off) for these mesh "
+                              f"frequencies {list(ex.rates)}: period-one HB at phase-locked points needs a common "
+                              "period of at most 64 mesh-1 cycles")
         small = basis.smallest_frequency(ex.rates)
         if small < COMMENSURATE:
             raise ConfigError("hbm.mesh_ratios", list(ex.rates), "incommensurate mesh frequencies: these are "

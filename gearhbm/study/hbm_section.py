@@ -90,7 +90,14 @@ def _mesh_ratios(name, value, values):
         "sum abs(k_j) / R_j <= 1", choices=TRUNCATIONS, omit_default=True),
     Key("mesh_ratios", "list", None, "multi-frequency HB only: the mesh frequency ratios n_l as numbers "
         "(e.g. `[1, 1.4142135623730951]` for an irrational ratio), replacing the model's rational ones",
-        parse=_mesh_ratios, type_doc="list of numbers > 0", default_doc="the model's")))
+        parse=_mesh_ratios, type_doc="list of numbers > 0", default_doc="the model's"),
+    Key("locked_harmonics", "integer", 0, "multi-frequency HB with commensurate mesh frequencies (a common "
+        "period of at most 64 mesh-1 cycles) only: R of period-one HB on their common fundamental, solved "
+        "at the NI sweep points where the motion is phase-locked (NI periodic) and the torus solve has no "
+        "solution (`gearhbm.numerics.phase_locked`; column `hb_locked`). It needs harmonics of both meshes: "
+        "9 x 37 = 333 holds nine of mesh 2 at 37/23. 0: off", ge=0, le=res.MAX_HARMONICS, omit_default=True),
+    Key("locked_time_points", "integer", 0, "Q of that period-one HB (>= 2 R + 1); 0: 4 R", ge=0,
+        omit_default=True)))
 class HbmSection:
     """[hbm]: the harmonic-balance discretization."""
 
@@ -107,7 +114,7 @@ class HbmSection:
             for key in ("harmonics", "time_points"):
                 if isinstance(values[key], tuple):
                     raise ConfigError(f"hbm.{key}", d[key], 'an integer (a list needs method = "multi_frequency")')
-            for key in ("truncation", "mesh_ratios"):
+            for key in ("truncation", "mesh_ratios", "locked_harmonics", "locked_time_points"):
                 if key in d:
                     raise ConfigError(f"hbm.{key}", d[key], 'absent unless method = "multi_frequency"')
         return cls(**values)
@@ -138,6 +145,11 @@ def _check_multi_frequency(values: dict, d: dict) -> None:
     if values["rms_orders"] != "mesh":
         raise ConfigError("hbm.rms_orders", values["rms_orders"], '"mesh" with method = "multi_frequency" '
                           "(its rms is at the orders of each base frequency)")
+    R_lock, Q_lock = values["locked_harmonics"], values["locked_time_points"]
+    if Q_lock and not R_lock:
+        raise ConfigError("hbm.locked_time_points", Q_lock, "absent (or 0) unless hbm.locked_harmonics is set")
+    if R_lock and Q_lock and Q_lock < 2 * R_lock + 1:
+        raise ConfigError("hbm.locked_time_points", Q_lock, f">= 2 locked_harmonics + 1 = {2 * R_lock + 1}")
     if "time_points" not in d:
         R = values["harmonics"]
         values["time_points"] = tuple(4 * r for r in R) if isinstance(R, tuple) else 4 * R

@@ -22,6 +22,7 @@ import numpy as np
 from gearhbm.errors import ArgumentError
 from gearhbm.io import atomic_write_bytes, npz_bytes, write_csv, write_json, write_rows_csv
 from gearhbm.numerics.multi_frequency import MultiFrequencyHB, torus_excitation
+from gearhbm.numerics.phase_locked import LockedHB
 from gearhbm.numerics.torus_continuation import trace
 from gearhbm.numerics.torus_sweep import TorusSweepOptions, sweep_torus
 from gearhbm.progress import Progress
@@ -109,10 +110,12 @@ def run_sweep(ctx, direction: str) -> Outcome:
     opts = TorusSweepOptions(transient=int(n.get("transient_periods", 300)), record=200,
                              max_period=int(n.get("max_period", 16)), rtol=float(n.get("rtol", 1e-9)),
                              atol=float(n.get("atol", 1e-11)))
+    h = cfg.hbm
+    locked = LockedHB(hb, h.locked_harmonics, h.locked_time_points or None) if h.locked_harmonics else None
     bar = Progress(f"ni {direction}", "Lambda", total=len(lam), enabled=None if ctx.progress else False)
     try:
         cols = sweep_torus(hb, lam, opts, callback=guarded(lambda i, x: bar.sweep_callback(i, len(lam), x)),
-                           stability=cfg.stability.enabled)
+                           stability=cfg.stability.enabled, locked=locked)
     finally:
         bar.close()
     res = ctx.directory / sub
@@ -124,5 +127,7 @@ def run_sweep(ctx, direction: str) -> Outcome:
     info = {"points": int(len(lam)), "periods": periods, "on_torus": int(np.sum(cols["on_torus"])),
             "coexisting_tori_confirmed": f"{int(np.sum(cols['coexist_on_torus'] == 1))} of {int(np.sum(tried))}",
             "hb_max_rel_diff": float(np.max(cols["hb_max_rel_diff"][ok])) if ok.any() else None}
+    if locked is not None:
+        info["hb_locked"] = int(np.sum(cols["hb_locked"]))     # points solved by period-one HB
     write_json(res / f"sweep_{direction}.json", {"method": "multi_frequency", "direction": direction, **info})
     return Outcome(info, [f"{sub}/sweep_{direction}.{e}" for e in ("csv", "npz", "json")], Status.COMPLETED, None)
