@@ -13,7 +13,9 @@ cycles. From the record:
 * the response on the torus basis, by a least-squares fit
   (:func:`~gearhbm.numerics.torus_record.fit_torus`): rms at each mesh's orders, true rms, mean;
 * the HB solution at the same Lambda, started from that fit, so both describe the same motion;
-  its rms beside NI's, and their largest relative difference.
+  its rms beside NI's, and their largest relative difference. Where NI is off the torus and HB
+  from its record does not converge, HB starts from the previous point's solution instead
+  (``hb_seed``): is there a torus here that NI did not take?
 """
 from __future__ import annotations
 
@@ -141,14 +143,31 @@ def _period(section: np.ndarray, max_period: int, tol: float) -> int:
     return 0
 
 
+def _hb_from_seeds(hb, lam, seeds, ex, stability: bool) -> tuple:
+    """(solution, index of the seed it converged from, its stability verdict) for the first seed
+    from which HB converges, or (None, -1, None)."""
+    for k, x0 in enumerate(seeds):
+        if x0 is None:
+            continue
+        try:
+            sol = hb.solve(lam, x0=x0)
+        except ConvergenceError:
+            continue
+        return sol, k, (torus_point_stability(sol, ex, cycles=100).stable if stability else None)
+    return None, -1, None
+
+
 def sweep_torus(hb: MultiFrequencyHB, lams, options: TorusSweepOptions | None = None, y0=None,
                 callback=None, stability: bool = True, locked: LockedHB | None = None) -> dict:
     """NI at each Lambda of `lams` (in that order), with the HB point started from its record.
 
     Returns columns: Lambda, period, on_torus, curve_jump, fit_misfit; per coordinate l,
     p{l}_rms (its mesh orders), p{l}_rms_true, p{l}_mean from the NI record; hb_p{l}_rms from the
-    HB solution and hb_max_rel_diff (NaN where HB did not converge); hb_stable, that HB point's
-    Lyapunov verdict (1, 0, -1: undecided or not computed), so stability and NI compare too;
+    HB solution and hb_max_rel_diff (NaN where HB did not converge); hb_seed, where that HB solve
+    started (0: the fit of NI's record; 1: NI is off the torus and HB from its record did not
+    converge, so from the previous sweep point's HB solution, which asks whether a torus exists
+    there at all; -1: no HB); hb_stable, that HB point's
+    stability verdict (1, 0, -1: undecided or not computed), so stability and NI compare too;
     where NI is off the torus but that HB point is stable, NI is run again from the HB torus:
     coexist_on_torus (1: it stays on a torus, the two motions coexist; 0: it leaves; -1: not run)
     and coexist_max_rel_diff (its rms against HB's).
@@ -164,12 +183,12 @@ def sweep_torus(hb: MultiFrequencyHB, lams, options: TorusSweepOptions | None = 
     settle, record, grid = _integrators(ex, opts, hb.smoothing)   # the HB's dead zone (exact or smoothed)
     y = np.concatenate([hb.static_guess().reshape(L, -1)[:, 0], np.zeros(L)]) if y0 is None else np.asarray(y0, float)
     cols: dict = {k: [] for k in ("Lambda", "period", "on_torus", "curve_jump", "fit_misfit", "hb_max_rel_diff",
-                                  "hb_stable", "hb_locked", "coexist_on_torus", "coexist_max_rel_diff")}
+                                  "hb_stable", "hb_seed", "hb_locked", "coexist_on_torus", "coexist_max_rel_diff")}
     for l in range(L):
         for k in ("rms", "rms_true", "mean"):
             cols[f"p{l + 1}_{k}"] = []
         cols[f"hb_p{l + 1}_rms"] = []
-    s0 = 0.0
+    s0, previous = 0.0, None
     spc = opts.samples_per_cycle
     for i, lam in enumerate(np.asarray(lams, float)):
         y = np.asarray(settle(x0=y, p=[lam, s0])["xf"]).ravel()
@@ -189,13 +208,16 @@ def sweep_torus(hb: MultiFrequencyHB, lams, options: TorusSweepOptions | None = 
         cols["fit_misfit"].append(fit.residual_norm)
         ni_rms, ni_true, ni_mean = fit.own_order_rms(ex.base_of), fit.true_rms(), fit.mean()
         is_locked = 0
-        try:
-            sol = hb.solve(lam, x0=fit.x)
+        # NI off the torus: where HB from its record finds no torus, the previous point's HB
+        # solution asks whether a torus exists here at all (one NI did not take: coexistence)
+        off_torus = period == 0 and curve is not None and not curve.on_torus
+        sol, seed, st = _hb_from_seeds(hb, lam, [fit.x] + ([previous] if off_torus else []), ex, stability)
+        if sol is not None:
             hb_rms = sol.own_order_rms(ex.base_of)
             diff = _max_rel_diff(hb_rms, ni_rms)
-            st = torus_point_stability(sol, ex, cycles=100).stable if stability else None
-        except ConvergenceError:
-            hb_rms, diff, st = [np.nan] * L, np.nan, None
+            previous = sol.x
+        else:
+            hb_rms, diff = [np.nan] * L, np.nan
             if locked is not None and period > 0:
                 try:
                     lp = locked.solve(lam, t, X[:L], period, spc)
@@ -203,6 +225,7 @@ def sweep_torus(hb: MultiFrequencyHB, lams, options: TorusSweepOptions | None = 
                     diff, st = _max_rel_diff(hb_rms, ni_rms), (lp.stable if stability else None)
                 except ConvergenceError:
                     pass
+        cols["hb_seed"].append(seed)
         for l in range(L):
             cols[f"p{l + 1}_rms"].append(ni_rms[l])
             cols[f"p{l + 1}_rms_true"].append(ni_true[l])
@@ -212,7 +235,7 @@ def sweep_torus(hb: MultiFrequencyHB, lams, options: TorusSweepOptions | None = 
         # NI off the torus while HB finds a stable one: two motions coexist, or HB is wrong. NI
         # started on the HB torus tells which (1: it stays on a torus, 0: it leaves; -1 not run).
         on, cdiff = -1, np.nan
-        if st and period == 0 and curve is not None and not curve.on_torus:
+        if st and off_torus:
             on, cdiff = _ni_from_torus(sol, lam, s0, hb, ex, opts, settle, record, grid, hb_rms)
         cols["coexist_on_torus"].append(on)
         cols["coexist_max_rel_diff"].append(cdiff)
