@@ -5,10 +5,11 @@
 
     python benchmarks/bench_gear_pair_hb.py [--other-python PATH] [--iterate]
 
-First the cost of one Newton iterate (residual and exact Jacobian at R = 15, Q = 256) by gearhbm,
-by gearhbm with the dense AFT operators of before issue 13 item 3 (``DenseOperatorIterate``,
-checked bit-identical), and by a plain NumPy/BLAS evaluation of the same equations
-(``NumpyIterate``), checked to agree.
+First the cost of one Newton iterate (residual and exact Jacobian at R = 15, Q = 256) by gearhbm
+(folded sample grid), by gearhbm on the plain grid with the sparse operators and with the dense
+AFT operators of before issue 13 item 3 (``DenseOperatorIterate``; these two checked
+bit-identical, the folded one to 1e-13), and by a plain NumPy/BLAS evaluation of the same
+equations (``NumpyIterate``, unfolded: the issue's reference), checked to agree.
 
 gearhbm: pseudo-arclength continuation in W through the folds, Floquet stability at every point
 (and once without). The other code: mousai 0.3.1 (PyPI, J. Slater; `hb_time`, time-domain HB
@@ -140,11 +141,13 @@ class NumpyIterate:
 
 class DenseOperatorIterate:
     """gearhbm's iterate as it was before issue 13 item 3 (every entry of the product operator T,
-    D and D^2 stored, B = repmat(b)), through the same buffered call and the old Lambda test:
-    the "before" of the same run. Same doubles as ``HarmonicBalance.jacobian``."""
+    D and D^2 stored, B = repmat(b), the plain sample grid), through the same buffered call and
+    the old Lambda test: the "before" of the same run. ``fold=False, sparse_operators=True``:
+    the sparse operators on the plain grid (issue 13 item 3 before the folded grid), the same
+    doubles as the dense ones."""
 
-    def __init__(self, hb: HarmonicBalance):
-        f = hb.build_functions(sparse_operators=False).jacobian_lambda
+    def __init__(self, hb: HarmonicBalance, sparse_operators: bool = False):
+        f = hb.build_functions(sparse_operators=sparse_operators, fold=False).jacobian_lambda
         n, m = hb.n, hb.model.layout.size
         self.n, self.e = n, np.eye(m)[0]
         self.call = BufferedCall(f, [n, m], [n, n * n, n])
@@ -156,8 +159,9 @@ class DenseOperatorIterate:
 
 
 def per_iterate(repeat: int = 2000):
-    """Seconds per residual + Jacobian evaluation at R = 15, Q = 256: gearhbm (now and with the
-    dense operators of before) and NumPy/BLAS; and the largest relative difference to NumPy."""
+    """Seconds per residual + Jacobian evaluation at R = 15, Q = 256: gearhbm (now, on the plain
+    grid with the sparse operators, and with the dense operators of before) and NumPy/BLAS; and
+    the largest relative differences of now to before and to NumPy."""
     p = ModelParams(stiffness=[[1.0]], damping=[[0.1]], force=[0.1], backlash=[1.0],
                     mesh_stiffness=[[[0.2, 0.0]]])
     hb = HarmonicBalance(gearhbm.GearTrainModel(p, smoothing=0.0), harmonics=R, time_points=256)
@@ -168,12 +172,19 @@ def per_iterate(repeat: int = 2000):
     dP[0] = 1.0
     npi = NumpyIterate(hb)
     old = DenseOperatorIterate(hb)
+    plain = DenseOperatorIterate(hb, sparse_operators=True)
     r0, J0 = hb.jacobian(x, P, dP)[:2]
     r1, J1 = npi(x, P)
     r2, J2 = old(x, P, dP)[:2]
-    if not (np.array_equal(r0, r2) and np.array_equal(J0, J2)):
+    r3, J3 = plain(x, P, dP)[:2]
+    if not (np.array_equal(r3, r2) and np.array_equal(J3, J2)):
         raise AssertionError("sparse and dense operators disagree (they must give the same doubles)")
-    agree = max(np.abs(r1 - r0).max() / np.abs(r0).max(), np.abs(J1 - J0).max() / np.abs(J0).max())
+
+    def rel(r, J):
+        return max(np.abs(r - r0).max() / np.abs(r0).max(), np.abs(J - J0).max() / np.abs(J0).max())
+    agree, folded = rel(r1, J1), rel(r2, J2)
+    if folded > 1e-13:
+        raise AssertionError(f"the folded grid differs from the plain one by {folded:.1e} relative")
 
     def best(fn):
         out = np.inf
@@ -183,12 +194,13 @@ def per_iterate(repeat: int = 2000):
                 fn(x, P)
             out = min(out, (time.perf_counter() - t0) / repeat)
         return out
-    t_ours, t_old, t_np = np.inf, np.inf, np.inf
-    for _ in range(2):      # interleaved, so a change of load hits all three
+    t_ours, t_plain, t_old, t_np = np.inf, np.inf, np.inf, np.inf
+    for _ in range(2):      # interleaved, so a change of load hits all four
         t_ours = min(t_ours, best(lambda x, P: hb.jacobian(x, P, dP)))
+        t_plain = min(t_plain, best(lambda x, P: plain(x, P, dP)))
         t_old = min(t_old, best(lambda x, P: old(x, P, dP)))
         t_np = min(t_np, best(npi))
-    return t_ours, t_old, t_np, agree
+    return t_ours, t_plain, t_old, t_np, agree, folded
 
 
 def find_other_python(given: str | None) -> str | None:
@@ -205,12 +217,13 @@ def main() -> None:
     ap.add_argument("--iterate", action="store_true", help="only the per-iterate comparison with NumPy")
     a = ap.parse_args()
     load = os.getloadavg()[0]
-    t_ours, t_old, t_np, agree = per_iterate()
+    t_ours, t_plain, t_old, t_np, agree, folded = per_iterate()
     print(f"per Newton iterate (residual + Jacobian, R = {R}, Q = 256; load {load:.2f}, "
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}): "
-          f"gearhbm {t_ours * 1e6:.0f} us (dense operators as before: {t_old * 1e6:.0f} us, "
-          f"{t_old / t_ours:.2f}x), NumPy/BLAS baseline {t_np * 1e6:.0f} us "
-          f"(gearhbm / NumPy = {t_ours / t_np:.2f}; same numbers to {agree:.1e} relative)")
+          f"gearhbm {t_ours * 1e6:.1f} us (plain grid, sparse operators: {t_plain * 1e6:.1f} us, "
+          f"{t_plain / t_ours:.2f}x; dense operators as before: {t_old * 1e6:.1f} us, "
+          f"{t_old / t_ours:.2f}x; {folded:.1e} relative from before), NumPy/BLAS baseline "
+          f"{t_np * 1e6:.1f} us (gearhbm / NumPy = {t_ours / t_np:.2f}; same numbers to {agree:.1e} relative)")
     if a.iterate:
         return
     br, t = ours(True)

@@ -52,15 +52,21 @@ def test_study_run_into_a_folder(tmp_path):
     np.testing.assert_array_equal(again.branch.param, res.branch.param)
 
 
-def test_fig02_branch_in_memory_equals_the_stored_csv():
+def test_fig02_branch_in_memory_equals_the_stored_csv(tmp_path):
+    """The in-memory branch is the stored one: every text column equal, every number within
+    1e-10 of its column's scale (the folded AFT grid sums in another order than the code that
+    wrote the file, so the 12 printed digits may differ in the last one); the Liouville error,
+    itself a round-off measure of the monodromy (~1e-7), within verify's 1e-6."""
+    from gearhbm.io import write_csv
+    from gearhbm.study.verify import compare_tables
     folder = ROOT / "studies/fig02_frequency_response"
     study = gearhbm.Study.load(folder)
     res = study.run(stages=["hbm"])
     stored = read_csv(folder / "results/branch.csv")
     table = res.branch.table(study.config.hbm.rms_harmonics)
     assert list(table) == list(stored)
-    from gearhbm.io import table_to_csv
-    assert table_to_csv(table) == (folder / "results/branch.csv").read_text()
-    for k in stored:
-        if stored[k].dtype != object:
-            np.testing.assert_allclose(np.asarray(table[k], float), stored[k], rtol=1e-10, atol=1e-300)
+    write_csv(tmp_path / "branch.csv", table)
+    new = read_csv(tmp_path / "branch.csv")
+    report = compare_tables(stored, new, rtol=1e-10, ignore=("liouville_error",))
+    assert report["ok"] and report["rows"] == len(stored["Lambda"]), report
+    assert compare_tables(stored, new, rtol=1e-6)["ok"]

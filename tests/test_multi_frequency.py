@@ -33,7 +33,12 @@ def test_one_base_frequency_is_period_one_hb():
     hb = HarmonicBalance(GearTrainModel(PAPER), harmonics=5, time_points=64)
     mf = MultiFrequencyHB(PAPER, [5], [64])
     x = np.random.default_rng(1).normal(size=mf.n) * 0.5 + hb.solve(0.8).x
-    assert np.array_equal(mf.residual(x, 0.8), hb.residual(x, hb.model.P(0.8)))
+    P = hb.model.P(0.8)
+    # the same doubles as period-one HB on its plain sample grid; the folded grid (what
+    # hb.residual evaluates at an even Q) sums in another order
+    plain = np.asarray(hb.build_functions(fold=False).residual(x, P)).ravel()
+    assert np.array_equal(mf.residual(x, 0.8), plain)
+    np.testing.assert_allclose(mf.residual(x, 0.8), hb.residual(x, P), rtol=0, atol=1e-13 * np.abs(plain).max())
     assert np.abs(mf.solve(0.8).x - hb.solve(0.8).x).max() < 1e-12
 
 

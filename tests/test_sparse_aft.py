@@ -1,7 +1,9 @@
-"""Sparse AFT operators (issue 13 item 3): the same doubles as the dense ones, bit for bit.
+"""Sparse AFT operators and the folded sample grid (issue 13 item 3).
 
 A sparse product sums the same nonzero terms in the same order as the dense one (only exact
-zero terms are skipped), so every residual and Jacobian value must be identical, not close.
+zero terms are skipped), so on the plain grid every residual and Jacobian value must be
+identical, not close. The folded grid (even Q) sums in another order: its products and the
+functions built on it agree with the plain ones to round-off (1e-14 and 1e-13 of the scale).
 """
 import casadi as ca
 import numpy as np
@@ -10,6 +12,7 @@ import pytest
 import gearhbm
 from gearhbm import fourier
 from gearhbm.model.params import ModelParams
+from gearhbm.numerics.aft_grid import FoldedGrid, PlainGrid, sample_grid
 from gearhbm.numerics.hb_functions import constant_matrix, triplet_matrix
 from gearhbm.numerics.hbm import HarmonicBalance
 
@@ -70,10 +73,16 @@ def _cases():
     }
 
 
+def _outputs(f, name, args):
+    out = getattr(f, name)(*args)
+    return out if isinstance(out, tuple) else (out,)
+
+
 @pytest.mark.parametrize("case", list(_cases()))
 def test_hb_functions_bit_identical_to_dense_operators(case):
+    """On the plain grid the sparse operators give the dense operators' doubles."""
     hb = _cases()[case]()
-    new, old = hb.functions, hb.build_functions(sparse_operators=False)
+    new, old = hb.build_functions(fold=False), hb.build_functions(sparse_operators=False)
     rng = np.random.default_rng(3)
     P = np.asarray(hb.model.P(0.83), dtype=float).ravel()
     dP = rng.standard_normal(P.size)
@@ -84,33 +93,97 @@ def test_hb_functions_bit_identical_to_dense_operators(case):
             for u, v in zip(a if isinstance(a, tuple) else (a,), b if isinstance(b, tuple) else (b,)):
                 assert u.sparsity() == v.sparsity(), name
                 assert np.array_equal(np.asarray(u), np.asarray(v)), name
+
+
+@pytest.mark.parametrize("case", list(_cases()))
+def test_hb_functions_on_the_folded_grid_agree_with_the_plain_grid(case):
+    """What ``functions`` holds (folded, every case here has an even Q) against the dense
+    operators on the plain grid: the same sparsity, values to 1e-13 of each output's scale."""
+    hb = _cases()[case]()
+    old = hb.build_functions(sparse_operators=False)
+    rng = np.random.default_rng(3)
+    P = np.asarray(hb.model.P(0.83), dtype=float).ravel()
+    dP = rng.standard_normal(P.size)
+    for _ in range(3):
+        x = hb.initial_guess(P) + 0.5 * rng.standard_normal(hb.n)     # crosses the clearances
+        for name, args in [("residual", (x, P)), ("jacobian_lambda", (x, P)), ("jacobian", (x, P, dP)),
+                           ("jacobian_P", (x, P))]:
+            for u, v in zip(_outputs(hb.functions, name, args), _outputs(old, name, args)):
+                assert u.sparsity() == v.sparsity(), name
+                u, v = np.asarray(u), np.asarray(v)
+                np.testing.assert_allclose(u, v, rtol=0, atol=1e-13 * np.abs(v).max(), err_msg=name)
         # through the public wrappers (buffered calls) too
         r, J, jl = hb.jacobian(x, P, np.eye(P.size)[0])
-        r0, J0, jl0 = (np.asarray(v) for v in old.jacobian_lambda(x, P))
-        assert np.array_equal(r, r0.ravel()) and np.array_equal(J, J0) and np.array_equal(jl, jl0.ravel())
+        r1, J1, jl1 = (np.asarray(v) for v in hb.functions.jacobian_lambda(x, P))
+        assert np.array_equal(r, r1.ravel()) and np.array_equal(J, J1) and np.array_equal(jl, jl1.ravel())
+
+
+@pytest.mark.parametrize("R, Q", [(1, 4), (1, 3), (2, 5), (3, 8), (3, 64), (3, 65), (5, 12), (6, 64),
+                                  (15, 256), (15, 255), (4, 512)])
+def test_folded_products_equal_the_plain_ones(R, Q):
+    """Synthesis, analysis and the 4R+1 weight coefficients of the folded grid against the
+    plain Q-point products, to 1e-14 of their scale; odd Q keeps the plain grid."""
+    grid, plain = sample_grid(R, Q), PlainGrid(R, Q)
+    assert isinstance(grid, FoldedGrid) == (Q % 2 == 0)
+    rng = np.random.default_rng(R * 1000 + Q)
+    nc, C = 2 * R + 1, 3
+    X = ca.MX.sym("X", nc, C)
+    Xv = rng.standard_normal((nc, C))
+    p, p0 = (np.asarray(ca.Function("s", [X], [g.synthesis(X)])(Xv)) for g in (grid, plain))
+    assert p.shape == (grid.n_samples, C) and p0.shape == (Q, C)
+    # row i of the folded samples sits at grid.angles[i]: the plain sample of that angle
+    j = np.rint(np.mod(grid.angles, 2 * np.pi) * Q / (2 * np.pi)).astype(int) % Q
+    np.testing.assert_allclose(p, p0[j], rtol=0, atol=1e-14 * np.abs(p0).max())
+    # cyclic neighbours; a duplicate row (j = 0, Q/2 mirrored) holds its twin's doubles
+    assert np.array_equal(j[grid.nxt], (j + 1) % Q) and np.array_equal(j[grid.prv], (j - 1) % Q)
+    first = {}
+    for i, ji in enumerate(j):
+        assert np.array_equal(p[i], p[first.setdefault(ji, i)])
+    # a sample column given on the folded rows (duplicate rows equal) and on the plain grid
+    V0 = rng.standard_normal((Q, C))
+    V = ca.MX.sym("V", grid.n_samples, C)
+    Vp = ca.MX.sym("V", Q, C)
+    for method in ("analysis", "weights"):
+        out = np.asarray(ca.Function("a", [V], [getattr(grid, method)(V)])(V0[j]))
+        ref = np.asarray(ca.Function("a", [Vp], [getattr(plain, method)(Vp)])(V0))
+        ref = ref[grid.weight_slots] if method == "weights" else ref
+        np.testing.assert_allclose(out, ref, rtol=0, atol=1e-14 * np.abs(ref).max(), err_msg=method)
+    # the trigonometric rows of kappa: exact mirror symmetry on the folded grid
+    c, s = grid.trig_rows([1, 2, 3])
+    c0, s0 = plain.trig_rows([1, 2, 3])
+    np.testing.assert_allclose(c, c0[j], rtol=0, atol=1e-14)
+    np.testing.assert_allclose(s, s0[j], rtol=0, atol=1e-14)
+    if Q % 2 == 0:
+        H = Q // 2
+        assert np.array_equal(c[:H + 1], c[H + 1:]) and np.array_equal(s[:H + 1], -s[H + 1:])
+        assert not s[[0, H, H + 1, 2 * H + 1]].any()
 
 
 @pytest.mark.parametrize("case", ["two meshes", "shaft", "ratio, smooth"])
 def test_ad_jacobian_of_residual_unchanged(case):
     """Design NLPs and the CasADi correctors differentiate ``symbolic``: the AD Jacobian keeps its
     sparsity (hence the linear solvers' pivots) and its values; d r/d P too, except the backlash
-    columns with several meshes (last bit: B = ones(Q, 1) b^T sums its adjoint in another order)."""
+    columns with several meshes (last bit: B = ones(Q, 1) b^T sums its adjoint in another order).
+    On the folded grid the values agree to round-off (1e-13 of the scale)."""
     hb = _cases()[case]()
     rng = np.random.default_rng(5)
     P = np.asarray(hb.model.P(0.83), dtype=float).ravel()
     x = hb.initial_guess(P) + 0.5 * rng.standard_normal(hb.n)
     mu = rng.standard_normal(hb.n)
     out = []
-    for f in (hb.functions, hb.build_functions(sparse_operators=False)):
+    for f in (hb.build_functions(fold=False), hb.build_functions(sparse_operators=False), hb.functions):
         xs, Ps, res = f.symbolic
         J = ca.jacobian(res, xs)
         H = ca.jacobian(ca.mtimes(J.T, ca.MX(ca.DM(mu))), xs)
         JP = ca.jacobian(res, Ps)
         g = ca.Function("g", [xs, Ps], [J, H, JP])
         out.append([J.sparsity(), H.sparsity()] + [np.asarray(v) for v in g(x, P)])
-    (sJ, sH, J, H, JP), (sJ0, sH0, J0, H0, JP0) = out
+    (sJ, sH, J, H, JP), (sJ0, sH0, J0, H0, JP0), folded = out
     assert sJ == sJ0 and sH == sH0
     assert np.array_equal(J, J0) and np.array_equal(H, H0)
     keep = [i for name, i in hb.model.layout.index.items() if not name.startswith("b")]
     assert np.array_equal(JP[:, keep], JP0[:, keep])
     np.testing.assert_allclose(JP, JP0, rtol=0, atol=1e-15)
+    assert folded[0] == sJ0 and folded[1] == sH0
+    for v, v0 in zip(folded[2:], (J0, H0, JP0)):
+        np.testing.assert_allclose(v, v0, rtol=0, atol=1e-13 * np.abs(v0).max())

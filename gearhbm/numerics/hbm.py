@@ -27,6 +27,7 @@ from gearhbm import caches, fourier
 from gearhbm.errors import ArgumentError, ConvergenceError
 from gearhbm.model.clearance import dead_zone
 from gearhbm.model.equations import GearTrainModel
+from gearhbm.numerics.aft_grid import sample_grid
 from gearhbm.numerics.crossing import dead_zone_gaps
 from gearhbm.numerics.hb_functions import (BufferedCall, EvaluationStats, HBFunctions, constant_matrix,
                                           triplet_matrix)
@@ -153,7 +154,7 @@ class HarmonicBalance:
     def fundamental(self, Lambda):
         return Lambda / (self.q * self.m)
 
-    def build_functions(self, sparse_operators: bool = True) -> HBFunctions:
+    def build_functions(self, sparse_operators: bool = True, fold: bool | None = None) -> HBFunctions:
         """Residual and Jacobian as CasADi Functions of (x, P), built anew (not cached).
 
         Written with whole-matrix MX operations (one synthesis, one analysis product for both
@@ -166,8 +167,13 @@ class HarmonicBalance:
             True (what ``functions`` holds): the constant operators with many exact zeros (the
             product operator T, D, D^2) keep only their nonzeros. False: every entry, as before
             issue 13; the same doubles at a higher cost, kept to measure and test against.
+        fold : bool or None
+            Fold the even-Q sample grid by its symmetry (``aft_grid.FoldedGrid``: half the
+            multiply-adds of E x, A (kappa g) and A_2R w); None: as ``sparse_operators``. Odd Q
+            always uses the plain grid.
         """
         sparse = bool(sparse_operators)
+        grid = sample_grid(self.R, self.Q, sparse if fold is None else bool(fold))
         layout, L, R, Q, nc = self.model.layout, self.n_mesh, self.R, self.Q, self.nc
         sh = self.model.shape
         idx = layout.index
@@ -178,38 +184,36 @@ class HarmonicBalance:
         W = ca.reshape(P[idx["W11"]:idx["W11"] + L * L], L, L).T
         C = ca.reshape(P[idx["C11"]:idx["C11"] + L * L], L, L).T
         b = P[idx["b1"]:idx["b1"] + L]
-        E = fourier.synthesis_matrix(R, Q)
-        A = ca.DM(fourier.analysis_matrix(R, Q))
         D = fourier.derivative_matrix(R)
-        tau = fourier.sample_angles(Q)
         # Which columns carry a clearance is structural: shaft columns (g = z, kappa = 1) skip
         # the AFT, and with no shaft the expressions are those of the all-mesh train.
         meshes = list(sh.mesh_indices)
         Lm = len(meshes)
         linear = Lm < L
-        kap = ca.horzcat(*[self._mesh_stiffness(P, l, tau) for l in meshes])         # Q x Lm
+        Qs = grid.n_samples                 # sample rows: Q, or Q + 2 on the folded grid
+        kap = ca.horzcat(*[self._mesh_stiffness(P, l, grid) for l in meshes])        # Qs x Lm
         F = ca.horzcat(*[self._force_coefficients(P, l) for l in range(L)])          # nc x L
         X = ca.reshape(x, nc, L)                                                     # column l: mesh l
-        p = ca.mtimes(ca.DM(E), X)                                                   # Q x L samples
-        if linear:
-            p = ca.horzcat(*[p[:, l] for l in meshes]) if Lm else ca.MX(Q, 0)
+        if linear:      # only the mesh columns are sampled (the same doubles per column)
+            p = grid.synthesis(X[:, meshes]) if Lm else ca.MX(Qs, 0)
             b = ca.vertcat(*[b[l] for l in meshes]) if Lm else ca.MX(0, 1)
-        B = self._backlash_samples(b, Lm) if sparse else ca.repmat(b.T, Q, 1)
+        else:
+            p = grid.synthesis(X)                                                    # Qs x L samples
+        B = self._backlash_samples(b, Lm, Qs) if sparse else ca.repmat(b.T, Qs, 1)
         g = dead_zone(p, B, eps)
         # AD of the pointwise clearance gives g'(p) (a subgradient at eps = 0).
-        ps, Bs = ca.MX.sym("p", Q, Lm), ca.MX.sym("B", *B.shape)
+        ps, Bs = ca.MX.sym("p", Qs, Lm), ca.MX.sym("B", *B.shape)
         es = ca.MX.sym("e") if sh.smooth else None
         gs = dead_zone(ps, Bs, es)
         slope_f = ca.Function("slope", [ps, Bs] + ([es] if sh.smooth else []),
-                              [ca.reshape(ca.diag(ca.jacobian(ca.vec(gs), ca.vec(ps))), Q, Lm)])
+                              [ca.reshape(ca.diag(ca.jacobian(ca.vec(gs), ca.vec(ps))), Qs, Lm)])
         slope = slope_f(p, B, *([eps] if sh.smooth else []))
         if self.aft == "resolved":
             # Chord gaps of each interval [q, q+1] (cyclic): alpha corrects sample q, beta q+1.
-            nxt = list(range(1, Q)) + [0]
-            prv = [Q - 1] + list(range(Q - 1))
+            nxt, prv = grid.nxt, grid.prv
             al, be, da0, da1, db0, db1 = dead_zone_gaps(p, p[nxt, :], B)
             g = g + al + be[prv, :]
-        G = ca.mtimes(A, kap * g)                                                    # nc x Lm
+        G = grid.analysis(kap * g)                                                   # nc x Lm
         if linear:      # shaft columns: A[1 * E x_l] = x_l exactly
             col = {l: k for k, l in enumerate(meshes)}
             G = ca.horzcat(*[G[:, col[l]] if l in col else X[:, l] for l in range(L)])
@@ -236,12 +240,14 @@ class HarmonicBalance:
         # A diag(w) E is assembled from the 4R+1 discrete Fourier coefficients of w (exact, see
         # fourier.product_operator): ~4x cheaper than the Q-point triple product. T's rows follow
         # the column-major vec of the block, so a reshape of T wc is the block (no transpose).
-        A2 = ca.DM(fourier.analysis_matrix(2 * R, Q))
-        T = triplet_matrix(*fourier.product_operator_triplets(R, order="F")) if sparse else \
-            ca.DM(fourier.product_operator(R))
+        if sparse:      # T's columns follow the rows of grid.weights (cosines first if folded)
+            rows, cols, vals, shape = fourier.product_operator_triplets(R, order="F")
+            T = triplet_matrix(rows, np.argsort(grid.weight_slots)[cols], vals, shape)
+        else:
+            T = ca.DM(fourier.product_operator(R)[:, grid.weight_slots])
 
-        def products(w):         # [A diag(w[:, c]) E for each column c of w] (Q x C weights)
-            TW = ca.mtimes(T, ca.mtimes(A2, w))                                      # nc^2 x C
+        def products(w):         # [A diag(w[:, c]) E for each column c of w] (Qs x C weights)
+            TW = ca.mtimes(T, grid.weights(w))                                       # nc^2 x C
             if not sparse:      # the graph before issue 13: row-major T, then a transpose
                 return [ca.reshape(TW[:, c], nc, nc).T for c in range(w.shape[1])]
             return [ca.reshape(TW[:, c], nc, nc) for c in range(w.shape[1])]
@@ -274,18 +280,18 @@ class HarmonicBalance:
                                 ["x", "P"], ["r", "J", "dr_dLambda"])
         return HBFunctions(f_res, f_jac, f_jac_p, f_jac_lam, (x, P, res))
 
-    def _backlash_samples(self, b, Lm):
-        """The half backlashes b (Lm x 1) as the Q x Lm matrix the dead zone compares p with.
+    def _backlash_samples(self, b, Lm, Qs):
+        """The half backlashes b (Lm x 1) as the Qs x Lm matrix the dead zone compares p with.
 
         One mesh: b itself (CasADi broadcasts a scalar). More: ones(Q, 1) b^T, whose entries
         are exactly b (0 + 1 * b); repmat would concatenate Q rows, ~10x slower per call.
         """
         if Lm == 1:
             return b
-        return ca.mtimes(ca.DM.ones(self.Q, 1), b.T) if Lm else ca.MX(self.Q, 0)
+        return ca.mtimes(ca.DM.ones(Qs, 1), b.T) if Lm else ca.MX(Qs, 0)
 
-    def _mesh_stiffness(self, P, mesh, tau):
-        """kappa_mesh at the sample angles tau of the fundamental, as a Q x 1 expression.
+    def _mesh_stiffness(self, P, mesh, grid):
+        """kappa_mesh at the sample rows of the grid (angles of the fundamental), Qs x 1.
 
         Mesh l turns q*n_l*m fundamental cycles per period (mesh 1: q*m), shifted by Gamma_l; the
         phase is folded into the coefficients so that only constant cos/sin matrices multiply
@@ -294,11 +300,10 @@ class HarmonicBalance:
         layout, sh = self.model.layout, self.model.shape
         K = sh.n_stiffness_harmonics
         if K == 0:
-            return ca.DM.ones(len(tau), 1)
+            return ca.DM.ones(grid.n_samples, 1)
         cyc = sh.cycles(mesh) * self.m
         h = np.arange(1, K + 1)
-        Cm = ca.DM(np.cos(np.outer(tau, h * cyc)))
-        Sm = ca.DM(np.sin(np.outer(tau, h * cyc)))
+        Cm, Sm = (ca.DM(M) for M in grid.trig_rows(h * cyc))
         a = ca.vertcat(*[P[layout.index[f"k{mesh + 1}_c{j}"]] for j in h])
         bb = ca.vertcat(*[P[layout.index[f"k{mesh + 1}_s{j}"]] for j in h])
         iphase = layout.phase_index(mesh)
