@@ -12,7 +12,7 @@ import pytest
 import gearhbm
 from gearhbm import fourier
 from gearhbm.model.params import ModelParams
-from gearhbm.numerics.aft_grid import FoldedGrid, PlainGrid, sample_grid
+from gearhbm.numerics.aft_grid import FoldedGrid, PlainGrid, fold_levels, sample_grid
 from gearhbm.numerics.hb_functions import constant_matrix, triplet_matrix
 from gearhbm.numerics.hbm import HarmonicBalance
 
@@ -70,6 +70,10 @@ def _cases():
         "shaft": lambda: HarmonicBalance(gearhbm.GearTrainModel(_shaft_params()), 4, 64),
         "shaft, resolved": lambda: HarmonicBalance(gearhbm.GearTrainModel(_shaft_params()), 4, 64,
                                                    aft="resolved"),
+        # folded twice (fold_levels 2): (2R+1) Q >= 2048
+        "resolved, two folds": lambda: HarmonicBalance(gearhbm.GearTrainModel(paper), 5, 256, aft="resolved"),
+        "shaft, resolved, two folds": lambda: HarmonicBalance(gearhbm.GearTrainModel(_shaft_params()), 4, 512,
+                                                              aft="resolved"),
     }
 
 
@@ -118,21 +122,27 @@ def test_hb_functions_on_the_folded_grid_agree_with_the_plain_grid(case):
         assert np.array_equal(r, r1.ravel()) and np.array_equal(J, J1) and np.array_equal(jl, jl1.ravel())
 
 
-@pytest.mark.parametrize("R, Q", [(1, 4), (1, 3), (2, 5), (3, 8), (3, 64), (3, 65), (5, 12), (6, 64),
-                                  (15, 256), (15, 255), (4, 512)])
-def test_folded_products_equal_the_plain_ones(R, Q):
-    """Synthesis, analysis and the 4R+1 weight coefficients of the folded grid against the
-    plain Q-point products, to 1e-14 of their scale; odd Q keeps the plain grid."""
-    grid, plain = sample_grid(R, Q), PlainGrid(R, Q)
-    assert isinstance(grid, FoldedGrid) == (Q % 2 == 0)
+FOLDS = [(1, 4, 1), (1, 4, 2), (1, 3, 0), (2, 5, 0), (3, 8, 1), (3, 8, 2), (3, 64, 1), (3, 64, 2), (3, 65, 0),
+         (5, 12, 2), (5, 14, 1), (6, 64, 1), (15, 256, 1), (15, 256, 2), (15, 255, 0), (4, 512, 2),
+         (1, 1024, 2), (2, 1024, 2)]
+
+
+@pytest.mark.parametrize("R, Q, levels", FOLDS)
+def test_folded_products_equal_the_plain_ones(R, Q, levels):
+    """Synthesis, analysis and the 4R+1 weight coefficients of the grid folded once or twice
+    against the plain Q-point products, to 1e-14 of their scale; odd Q is never folded."""
+    grid = FoldedGrid(R, Q, levels) if levels else sample_grid(R, Q)
+    plain = PlainGrid(R, Q)
+    assert grid.levels == levels and isinstance(grid, FoldedGrid) == (levels > 0)
     rng = np.random.default_rng(R * 1000 + Q)
     nc, C = 2 * R + 1, 3
     X = ca.MX.sym("X", nc, C)
     Xv = rng.standard_normal((nc, C))
     p, p0 = (np.asarray(ca.Function("s", [X], [g.synthesis(X)])(Xv)) for g in (grid, plain))
     assert p.shape == (grid.n_samples, C) and p0.shape == (Q, C)
-    # row i of the folded samples sits at grid.angles[i]: the plain sample of that angle
-    j = np.rint(np.mod(grid.angles, 2 * np.pi) * Q / (2 * np.pi)).astype(int) % Q
+    # row i of the folded samples is the plain sample j[i]
+    j = grid.sample_index
+    assert sorted(set(j.tolist())) == list(range(Q))
     np.testing.assert_allclose(p, p0[j], rtol=0, atol=1e-14 * np.abs(p0).max())
     # cyclic neighbours; a duplicate row (j = 0, Q/2 mirrored) holds its twin's doubles
     assert np.array_equal(j[grid.nxt], (j + 1) % Q) and np.array_equal(j[grid.prv], (j - 1) % Q)
@@ -148,15 +158,21 @@ def test_folded_products_equal_the_plain_ones(R, Q):
         ref = np.asarray(ca.Function("a", [Vp], [getattr(plain, method)(Vp)])(V0))
         ref = ref[grid.weight_slots] if method == "weights" else ref
         np.testing.assert_allclose(out, ref, rtol=0, atol=1e-14 * np.abs(ref).max(), err_msg=method)
-    # the trigonometric rows of kappa: exact mirror symmetry on the folded grid
-    c, s = grid.trig_rows([1, 2, 3])
-    c0, s0 = plain.trig_rows([1, 2, 3])
+    # the trigonometric rows of kappa: every copy of a sample holds the same doubles
+    c, s = grid.trig_rows([1, 2, 3, 6])
+    c0, s0 = plain.trig_rows([1, 2, 3, 6])
     np.testing.assert_allclose(c, c0[j], rtol=0, atol=1e-14)
     np.testing.assert_allclose(s, s0[j], rtol=0, atol=1e-14)
-    if Q % 2 == 0:
-        H = Q // 2
-        assert np.array_equal(c[:H + 1], c[H + 1:]) and np.array_equal(s[:H + 1], -s[H + 1:])
-        assert not s[[0, H, H + 1, 2 * H + 1]].any()
+    for i, ji in enumerate(j):
+        assert np.array_equal(c[i], c[first[ji]]) and np.array_equal(s[i], s[first[ji]])
+
+
+def test_fold_levels_follow_the_size():
+    assert [fold_levels(R, Q) for R, Q in [(15, 255), (15, 256), (3, 512), (3, 128), (5, 64), (3, 6), (1, 1024)]] \
+        == [0, 2, 2, 1, 1, 1, 2]
+    assert sample_grid(15, 256, fold=False).levels == 0
+    with pytest.raises(ValueError):
+        FoldedGrid(3, 10, 2)
 
 
 @pytest.mark.parametrize("case", ["two meshes", "shaft", "ratio, smooth"])

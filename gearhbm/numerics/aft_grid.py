@@ -5,21 +5,25 @@ coefficients of kappa g back (analysis A v) and the 4R+1 coefficients of the Jac
 (A_2R w). CasADi's interpreter spends about 0.6 ns per multiply-add on those dense products, most
 of an iterate at R = 15, Q = 256.
 
-For even Q the grid is symmetric, tau_{Q-j} = -tau_j: cos(k tau_{Q-j}) = cos(k tau_j) and
-sin(k tau_{Q-j}) = -sin(k tau_j). The folded grid uses it as the first step of a real FFT:
+For even Q the grid is symmetric under tau -> -tau: cos(k tau) is even, sin(k tau) odd. Folding
+once (the first step of a real FFT), the mean and cosine coefficients give e on j = 0..Q/2, the
+sine ones o, and the samples are e + o at tau_j and e - o at -tau_j; in the analysis the cosine
+rows act on v(tau_j) + v(-tau_j), the sine rows on the difference. For Q divisible by 4 a second
+fold uses tau -> pi - tau, under which cos(k tau) and sin(k tau) are even or odd with the parity
+of k: four classes (cosines of even and of odd k, sines of odd and of even k) on j = 0..Q/4, and
+each real sample is one of the four images tau, pi - tau, -tau, pi + tau of a base angle, with
+the sign of its class. Each fold halves the multiply-adds and adds a few small MX nodes (slices,
+additions, a concatenation), so it pays only on large products: ``fold_levels`` chooses.
 
-* synthesis: e = E_cos a (the mean and cosine coefficients), o = E_sin b (the sine ones) on
-  j = 0..Q/2, and the samples are e + o at tau_j and e - o at tau_{Q-j};
-* analysis: the cosine rows act on v_j + v_{Q-j}, the sine rows on v_j - v_{Q-j}.
-
-Each product then takes half the multiply-adds, with dense half-size constants (CasADi runs a
-dense product with its dense kernel, about twice as fast per multiply-add as its sparse loop, so
-a block-sparse or zero-padded fold matrix would lose what the fold saves). The samples are kept
-in the folded order, Q + 2 rows: j = 0..Q/2, then the mirror images tau_{Q-j} of the same j, so
-j = 0 and j = Q/2 appear twice with bit-identical values (sin is exactly 0 there), and the
-analysis weighs each copy by one half. Every pointwise operation of the AFT (clearance, slope,
-crossing gaps) runs on these rows unchanged; the neighbours of the crossing correction follow
-the cyclic order of the real grid.
+The constant factors are dense (CasADi runs a dense product with its dense kernel, about twice as
+fast per multiply-add as its sparse loop, so a block-sparse or zero-padded fold matrix would lose
+what the fold saves). The samples are kept in the folded order, the images one after the other,
+2^levels (Q / 2^levels + 1) rows: the base angles at both ends of the range (0 and pi, or 0 and
+pi/2) give two images of the same sample, with bit-identical values (the trigonometric constants
+are exactly 0 where the true value is, so the mirror symmetry is exact), and the analysis weighs
+each copy by one half. Every pointwise operation of the AFT (clearance, slope, crossing gaps)
+runs on these rows unchanged; the neighbours of the crossing correction follow the cyclic order
+of the real grid.
 
 The sums run in another order than the plain products, so results differ in the last bits.
 """
@@ -30,17 +34,24 @@ import numpy as np
 
 from gearhbm import fourier
 
+# Multiply-adds of the plain synthesis (2R+1) Q from which a second fold pays (measured at
+# R = 15, Q = 256 and R = 3, Q = 512: faster; R = 3, Q = 128 and R = 5, Q = 64: slower).
+SECOND_FOLD_MIN_WORK = 2048
+
+
+def fold_levels(R: int, Q: int) -> int:
+    """How many times the grid of R harmonics on Q samples is folded (0, 1 or 2)."""
+    if Q % 2:
+        return 0
+    if Q % 4 == 0 and (2 * R + 1) * Q >= SECOND_FOLD_MIN_WORK:
+        return 2
+    return 1
+
 
 def sample_grid(R: int, Q: int, fold: bool = True):
-    """The grid of an HB with R harmonics on Q samples: folded when Q is even (and ``fold``)."""
-    if fold and Q % 2 == 0:
-        return FoldedGrid(R, Q)
-    return PlainGrid(R, Q)
-
-
-def _cos_sin_slots(nc: int):
-    """Coefficient slots of the mean and cosines [0, 1, 3, ...] and of the sines [2, 4, ...]."""
-    return [0] + list(range(1, nc, 2)), list(range(2, nc, 2))
+    """The grid of an HB with R harmonics on Q samples: folded ``fold_levels`` times (if fold)."""
+    levels = fold_levels(R, Q) if fold else 0
+    return FoldedGrid(R, Q, levels) if levels else PlainGrid(R, Q)
 
 
 class PlainGrid:
@@ -50,8 +61,8 @@ class PlainGrid:
     ----------
     n_samples : int
         Rows of every sample matrix (Q).
-    angles : numpy.ndarray
-        tau of each row.
+    sample_index : numpy.ndarray
+        The real sample j (tau_j = 2 pi j / Q) of each row.
     nxt, prv : list of int
         Row of the next and of the previous sample on the cyclic grid.
     weight_slots : numpy.ndarray
@@ -59,10 +70,12 @@ class PlainGrid:
         :meth:`weights` (here the identity).
     """
 
+    levels = 0
+
     def __init__(self, R: int, Q: int):
         self.R, self.Q = int(R), int(Q)
         self.n_samples = self.Q
-        self.angles = fourier.sample_angles(self.Q)
+        self.sample_index = np.arange(self.Q)
         self.nxt = list(range(1, self.Q)) + [0]
         self.prv = [self.Q - 1] + list(range(self.Q - 1))
         self.weight_slots = np.arange(4 * self.R + 1)
@@ -72,7 +85,7 @@ class PlainGrid:
 
     def trig_rows(self, orders):
         """(cos, sin) of orders * tau at every row, each n_samples x len(orders)."""
-        arg = np.outer(self.angles, np.asarray(orders, dtype=float))
+        arg = np.outer(fourier.sample_angles(self.Q), np.asarray(orders, dtype=float))
         return np.cos(arg), np.sin(arg)
 
     def synthesis(self, X):
@@ -88,74 +101,115 @@ class PlainGrid:
         return ca.mtimes(self._A2, V)
 
 
+# Images of a base angle t, and the sign each class of harmonics takes there. One fold: t, -t;
+# classes cos, sin. Two folds: t, pi - t, -t, pi + t; classes cos of even k, cos of odd k, sin
+# of odd k, sin of even k.
+IMAGE_SIGNS = {1: ((1, 1), (1, -1)),
+               2: ((1, 1, 1, 1), (1, -1, 1, -1), (1, 1, -1, -1), (1, -1, -1, 1))}
+
+
+def _classes(levels: int, R: int):
+    """[(orders, is_sine)] of each class of harmonics 0..R (sines from 1), and their slots."""
+    k = np.arange(R + 1)
+    if levels == 1:
+        parts = [(k, False), (k[1:], True)]
+    else:
+        parts = [(k[k % 2 == 0], False), (k[k % 2 == 1], False),
+                 (k[(k % 2 == 1)], True), (k[(k % 2 == 0) & (k > 0)], True)]
+    slots = [[int(2 * o) if sine else (0 if o == 0 else int(2 * o - 1)) for o in orders]
+             for orders, sine in parts]
+    return parts, slots
+
+
 class FoldedGrid(PlainGrid):
-    """The even-Q grid folded once by tau -> -tau: half the multiply-adds of each product."""
+    """The grid folded once (even Q: tau -> -tau) or twice (Q divisible by 4: also pi - tau)."""
 
-    def __init__(self, R: int, Q: int):
-        R, Q = int(R), int(Q)
-        if Q % 2:
-            raise ValueError(f"a folded grid needs an even number of samples, not {Q}")
-        self.R, self.Q = R, Q
-        H = Q // 2
-        self.H = H
-        half = fourier.sample_angles(Q)[:H + 1]
-        self.n_samples = 2 * (H + 1)
-        self.angles = np.concatenate([half, -half])
-        # Cyclic neighbours: row j < H is tau_j, row H+1+j the mirror tau_{Q-j}. A duplicate row
-        # (j = 0 or H mirrored) takes its twin's neighbours, so everything on it stays its twin's.
-        def row(j):
-            j %= Q
-            return j if j <= H else H + 1 + (Q - j)
-        self.nxt = [row(j + 1) for j in range(H + 1)] + [row(Q - j + 1) if 0 < j < H else row(j + 1)
-                                                          for j in range(H + 1)]
-        self.prv = [row(j - 1) for j in range(H + 1)] + [row(Q - j - 1) if 0 < j < H else row(j - 1)
-                                                          for j in range(H + 1)]
-        self._slots = _cos_sin_slots(2 * R + 1)
-        cos_e, sin_e = self._half_rows(np.arange(R + 1)), self._half_rows(np.arange(1, R + 1))[1]
-        self._Ec, self._Es = ca.DM(cos_e[0]), ca.DM(sin_e)
-        self._Ac, self._As = self._half_analysis(R)
-        self._A2c, self._A2s = self._half_analysis(2 * R)
-        c2, s2 = _cos_sin_slots(4 * R + 1)
-        self.weight_slots = np.array(c2 + s2)
-        c1, s1 = self._slots
-        self._order = np.argsort(np.array(c1 + s1), kind="stable")   # [cos; sin] rows -> natural
+    def __init__(self, R: int, Q: int, levels: int = 1):
+        R, Q, levels = int(R), int(Q), int(levels)
+        if levels not in IMAGE_SIGNS or Q % (2 ** levels):
+            raise ValueError(f"cannot fold {Q} samples {levels} times")
+        self.R, self.Q, self.levels = R, Q, levels
+        self.nb = Q // 2 ** levels + 1                  # base angles t_j, j = 0..Q / 2^levels
+        j = np.arange(self.nb)
+        images = [j, (Q - j) % Q] if levels == 1 else [j, Q // 2 - j, (Q - j) % Q, Q // 2 + j]
+        self.sample_index = np.concatenate(images)
+        self.n_samples = len(self.sample_index)
+        first = {}
+        for r, s in enumerate(self.sample_index):
+            first.setdefault(int(s), r)
+        # A duplicate row takes its twin's neighbours, so everything on it stays its twin's.
+        self.nxt = [first[(int(s) + 1) % Q] for s in self.sample_index]
+        self.prv = [first[(int(s) - 1) % Q] for s in self.sample_index]
+        parts, slots = _classes(levels, R)
+        self._slots = slots
+        self._E = [ca.DM(self._base(orders, sine)) for orders, sine in parts]
+        self._A = self._base_analysis(R)
+        self._A2 = self._base_analysis(2 * R)
+        self.weight_slots = np.array(sum(_classes(levels, 2 * R)[1], []))
+        self._order = np.argsort(np.array(sum(slots, [])), kind="stable").tolist()
 
-    def _half_rows(self, orders):
-        """(cos, sin) of orders * tau_j for j = 0..Q/2, sin exactly 0 at j = 0 and Q/2."""
-        arg = np.outer(fourier.sample_angles(self.Q)[:self.H + 1], np.asarray(orders, dtype=float))
-        c, s = np.cos(arg), np.sin(arg)
-        s[[0, self.H]] = 0.0
-        return c, s
+    def _base(self, orders, sine: bool) -> np.ndarray:
+        """cos or sin of orders * t_j at the base angles (nb x len(orders)), exactly 0 where the
+        true value is, so that the images of a base angle hold exactly mirrored values."""
+        orders = np.asarray(orders, dtype=np.int64)
+        arg = np.outer(fourier.sample_angles(self.Q)[:self.nb], orders.astype(float))
+        m = np.outer(np.arange(self.nb), orders) % self.Q          # k j mod Q
+        if sine:
+            out = np.sin(arg)
+            out[(2 * m) % self.Q == 0] = 0.0
+        else:
+            out = np.cos(arg)
+            out[(4 * m == self.Q) | (4 * m == 3 * self.Q)] = 0.0
+        return out
 
-    def _half_analysis(self, R):
-        """The cosine and sine rows of the analysis matrix with R harmonics on j = 0..Q/2, acting
-        on v_j + v_{Q-j} and v_j - v_{Q-j}: the duplicated j = 0, Q/2 weighed by one half."""
-        c, s = self._half_rows(np.arange(R + 1))[0], self._half_rows(np.arange(1, R + 1))[1]
-        Ac = c.T * (2.0 / self.Q)
-        Ac[0] = 1.0 / self.Q
-        Ac[:, [0, self.H]] *= 0.5
-        return ca.DM(Ac), ca.DM(s.T * (2.0 / self.Q))
+    def _base_analysis(self, R):
+        """The analysis rows of each class (R harmonics) on the base angles, acting on the folded
+        sums of the images: both ends of the base range are two copies, weighed by one half."""
+        mats = []
+        for orders, sine in _classes(self.levels, R)[0]:
+            M = self._base(orders, sine).T * (2.0 / self.Q)
+            M[np.asarray(orders) == 0] = 1.0 / self.Q
+            M[:, [0, self.nb - 1]] *= 0.5
+            mats.append(ca.DM(M))
+        return mats
 
     def trig_rows(self, orders):
-        c, s = self._half_rows(orders)
-        return np.vstack([c, c]), np.vstack([s, -s])
+        orders = np.asarray(orders, dtype=np.int64)
+        c, s = self._base(orders, False), self._base(orders, True)
+        signs = IMAGE_SIGNS[self.levels]
+        if self.levels == 1:
+            sc, ss = [signs[0]] * len(orders), [signs[1]] * len(orders)
+        else:       # the class of each order by its parity
+            sc = [signs[0] if o % 2 == 0 else signs[1] for o in orders]
+            ss = [signs[2] if o % 2 == 1 else signs[3] for o in orders]
+        cos = np.vstack([c * np.array([g[i] for g in sc]) for i in range(2 ** self.levels)])
+        sin = np.vstack([s * np.array([g[i] for g in ss]) for i in range(2 ** self.levels)])
+        return cos + 0.0, sin + 0.0         # + 0.0: no negative zeros
+
+    def _images(self, V):
+        n = self.nb
+        return [V[i * n:(i + 1) * n, :] for i in range(2 ** self.levels)]
 
     def _fold(self, V):
-        """(v_j + v_{Q-j}, v_j - v_{Q-j}) for j = 0..Q/2 of the rows of V (the j = 0, Q/2 copies
-        give 2 v and exactly 0)."""
-        top, bottom = V[:self.H + 1, :], V[self.H + 1:, :]
-        return top + bottom, top - bottom
+        """The signed sums over the images of each class (nb rows each)."""
+        if self.levels == 1:
+            top, bottom = self._images(V)
+            return [top + bottom, top - bottom]
+        t, pt, nt, ppt = self._images(V)          # t, pi - t, -t, pi + t
+        a1, a2, b1, b2 = t + nt, pt + ppt, t - nt, pt - ppt
+        return [a1 + a2, a1 - a2, b1 + b2, b1 - b2]
 
     def synthesis(self, X):
-        cos, sin = self._slots
-        e, o = ca.mtimes(self._Ec, X[cos, :]), ca.mtimes(self._Es, X[sin, :])
-        return ca.vertcat(e + o, e - o)
+        y = [ca.mtimes(M, X[sl, :]) for M, sl in zip(self._E, self._slots)]
+        if self.levels == 1:
+            return ca.vertcat(y[0] + y[1], y[0] - y[1])
+        ce, co, so, se = y
+        m1, m2, m3, m4 = ce + so, co + se, ce - so, co - se
+        return ca.vertcat(m1 + m2, m1 - m2, m3 + m4, m3 - m4)
 
     def analysis(self, V):
-        u, d = self._fold(V)
-        G = ca.vertcat(ca.mtimes(self._Ac, u), ca.mtimes(self._As, d))
-        return G[self._order.tolist(), :]
+        G = ca.vertcat(*[ca.mtimes(M, y) for M, y in zip(self._A, self._fold(V))])
+        return G[self._order, :]
 
     def weights(self, V):
-        u, d = self._fold(V)
-        return ca.vertcat(ca.mtimes(self._A2c, u), ca.mtimes(self._A2s, d))
+        return ca.vertcat(*[ca.mtimes(M, y) for M, y in zip(self._A2, self._fold(V))])
