@@ -408,6 +408,19 @@ def test_compare_tables():
     # Near-zero entries are judged on the column's scale, not their own.
     z = {"mu_im": np.array([0.5, 1e-17])}
     assert compare_tables(z, {"mu_im": np.array([0.5, -3e-16])})["ok"]
+    # Numbers written in text cells (fold lists, bands) are judged the same way; the words, the
+    # separators and the count of numbers must be equal (a fold more or less is a difference).
+    t = {"jump_up": np.array(["0.835468935596;1.53398667184", "", "1.73640454794-2.05481861193"], dtype=object)}
+    close = np.array(["0.835468935597;1.53398667184", "", "1.73640454794-2.05481861194"], dtype=object)
+    report = compare_tables(t, {"jump_up": close})
+    assert report["ok"] and 0 < report["max_rel_diff"] < 1e-11 and report["worst_column"] == "jump_up"
+    assert not compare_tables(t, {"jump_up": close}, rtol=1e-13)["ok"]
+    for other in (["0.835468935596", "", "1.73640454794-2.05481861193"],          # a fold less
+                  ["0.835468935596;1.53398667184", "0.1", "1.73640454794-2.05481861193"],
+                  ["0.835468935596,1.53398667184", "", "1.73640454794-2.05481861193"]):
+        assert not compare_tables(t, {"jump_up": np.array(other, dtype=object)})["ok"]
+    assert compare_tables({"c": np.array(["no_impact;single_sided"], dtype=object)},
+                          {"c": np.array(["no_impact;double_sided"], dtype=object)})["message"]
 
 
 # --- plotting ---------------------------------------------------------------------------------------

@@ -1,6 +1,7 @@
 """``gearhbm verify``: rerun a stored study in a temporary folder and compare its tables."""
 from __future__ import annotations
 
+import re
 import shutil
 import tempfile
 import time
@@ -16,6 +17,27 @@ from gearhbm.study.stages.base import RESULTS
 
 # Columns that record how long something took, not what it computed (a rerun differs there).
 TIMING_COLUMNS = ("wall_time_s",)
+# A number written in a text cell ("0.8354;1.5339" fold lists, "1.7364-2.0548" bands).
+NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+
+
+def text_numbers_diff(stored, new):
+    """Largest difference of the numbers written in two text columns, relative to the largest
+    |number| of the stored column, or None when the texts differ otherwise (another count of
+    numbers, other words or separators: a discrete change)."""
+    if len(stored) != len(new):
+        return None
+    old_nums, new_nums = [], []
+    for a, b in zip(stored.astype(str), new.astype(str)):
+        if NUMBER.sub("#", a) != NUMBER.sub("#", b):
+            return None
+        old_nums += [float(v) for v in NUMBER.findall(a)]
+        new_nums += [float(v) for v in NUMBER.findall(b)]
+    if not old_nums:
+        return 0.0
+    old_nums, new_nums = np.array(old_nums), np.array(new_nums)
+    scale = max(float(np.max(np.abs(old_nums))), 1e-300)
+    return float(np.max(np.abs(old_nums - new_nums))) / scale
 
 
 def compare_tables(stored: dict, new: dict, rtol: float = 1e-6, ignore=()) -> dict:
@@ -24,6 +46,8 @@ def compare_tables(stored: dict, new: dict, rtol: float = 1e-6, ignore=()) -> di
     Numbers agree when |new - stored| <= rtol * max(|stored| over the column, 1e-12 ... ) i.e. a
     relative tolerance on the column's scale (values near zero, such as imaginary parts of
     real multipliers, are judged against the column, not against themselves); NaN equals NaN.
+    Text columns must be equal, except the numbers written in them (fold lists, bands), which
+    are judged the same way against the largest number of the column.
     """
     out = {"ok": True, "rows": None, "max_rel_diff": 0.0, "worst_column": None, "message": ""}
     if list(stored) != list(new):
@@ -43,9 +67,13 @@ def compare_tables(stored: dict, new: dict, rtol: float = 1e-6, ignore=()) -> di
         a, b = stored[col], new[col]
         if a.dtype == object or b.dtype == object:
             if not np.array_equal(a.astype(str), b.astype(str)):
-                bad = int(np.argmax(a.astype(str) != b.astype(str)))
-                out.update(ok=False, worst_column=col, message=f"column {col} differs at row {bad}")
-                return out
+                d = text_numbers_diff(a, b)
+                if d is None:
+                    bad = int(np.argmax(a.astype(str) != b.astype(str)))
+                    out.update(ok=False, worst_column=col, message=f"column {col} differs at row {bad}")
+                    return out
+                if d > out["max_rel_diff"]:
+                    out.update(max_rel_diff=d, worst_column=col)
             continue
         scale = max(float(np.nanmax(np.abs(a))) if np.any(np.isfinite(a)) else 0.0, 1e-300)
         nan_mismatch = np.isnan(a) != np.isnan(b)
