@@ -34,13 +34,24 @@ import numpy as np
 
 from gearhbm import fourier
 
-# Multiply-adds of the plain synthesis (2R+1) Q from which a second fold pays (measured at
-# R = 15, Q = 256 and R = 3, Q = 512: faster; R = 3, Q = 128 and R = 5, Q = 64: slower).
+# Multiply-adds of the plain synthesis (2R+1) Q from which a second fold pays (measured per
+# iterate: R = 15, Q = 256 and R = 3, Q = 512 faster; R = 3, Q = 128 no faster, R = 5, Q = 64 slower).
 SECOND_FOLD_MIN_WORK = 2048
 
 
 def fold_levels(R: int, Q: int) -> int:
-    """How many times the grid of R harmonics on Q samples is folded (0, 1 or 2)."""
+    """How many times the grid of R harmonics on Q samples is folded.
+
+    Parameters
+    ----------
+    R, Q : int
+        Harmonics and AFT samples per period.
+
+    Returns
+    -------
+    int
+        0 for odd Q, 2 when Q is divisible by 4 and (2R+1) Q >= ``SECOND_FOLD_MIN_WORK``, else 1.
+    """
     if Q % 2:
         return 0
     if Q % 4 == 0 and (2 * R + 1) * Q >= SECOND_FOLD_MIN_WORK:
@@ -49,7 +60,20 @@ def fold_levels(R: int, Q: int) -> int:
 
 
 def sample_grid(R: int, Q: int, fold: bool = True):
-    """The grid of an HB with R harmonics on Q samples: folded ``fold_levels`` times (if fold)."""
+    """The sample grid of an HB with R harmonics on Q samples.
+
+    Parameters
+    ----------
+    R, Q : int
+        Harmonics and AFT samples per period.
+    fold : bool
+        False: the plain grid whatever Q.
+
+    Returns
+    -------
+    PlainGrid or FoldedGrid
+        Folded ``fold_levels(R, Q)`` times when that is at least one (and ``fold``).
+    """
     levels = fold_levels(R, Q) if fold else 0
     return FoldedGrid(R, Q, levels) if levels else PlainGrid(R, Q)
 
