@@ -56,7 +56,7 @@ FLAGS = ("-O1", "-ffinite-math-only", "-w", "-fPIC", "-shared")
 FORMAT = 1                                  # of the header; a different one is a foreign entry
 
 __all__ = ["CACHE_DIR_ENV", "CACHE_SWITCH_ENV", "COMPILER", "FLAGS", "cache_dir", "enabled",
-           "compiler_identity", "source_digest", "load", "load_or_compile", "info", "clear", "CompileError",
+           "compiler_identity", "source_digest", "load", "load_or_compile", "load_or_build_library", "info", "clear", "CompileError",
            "interpreted_seconds", "add_interpreted_seconds"]
 
 
@@ -129,8 +129,11 @@ def _file_digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _load_entry(name: str, key: dict, kd: str):
-    """The cached function of this key, or None when absent, foreign or corrupt."""
+def _load_entry(name: str, key: dict, kd: str, opener=None):
+    """The cached function of this key, or None when absent, foreign or corrupt.
+
+    ``opener(path)`` turns the checked library into the object returned; default
+    ``casadi.external(name, path)``."""
     folder = _entries_dir()
     header = folder / f"{kd}.json"
     try:
@@ -142,7 +145,7 @@ def _load_entry(name: str, key: dict, kd: str):
         if lib.name != f"{kd}-{meta['sha256'][:16]}.so" or _file_digest(lib) != meta["sha256"]:
             _log.warning("compiled cache: corrupt entry %s, rebuilding", header.name)
             return None
-        return ca.external(name, str(lib))
+        return ca.external(name, str(lib)) if opener is None else opener(lib)
     except FileNotFoundError:
         return None
     except (OSError, ValueError, KeyError, TypeError, AttributeError, RuntimeError) as err:
@@ -155,14 +158,18 @@ def _compile(function: ca.Function, folder: Path) -> Path:
     """Generate C for ``function`` and compile it into a shared library inside ``folder``."""
     base = f"{function.name()}_gen"
     src = folder / f"{base}.c"
-    lib = folder / f"{base}.so"
     gen = ca.CodeGenerator(src.name, {"with_header": False})
     gen.add(function)
     gen.generate(str(folder) + os.sep)
+    return _gcc(src, folder / f"{base}.so", ())
+
+
+def _gcc(src: Path, lib: Path, link_args) -> Path:
+    """Compile ``src`` with :data:`FLAGS` into the shared library ``lib``."""
     path = shutil.which(COMPILER)
     if not path:
         raise CompileError(f"no C compiler '{COMPILER}' on PATH")
-    run = subprocess.run([path, *FLAGS, str(src), "-o", str(lib)], capture_output=True, text=True)
+    run = subprocess.run([path, *FLAGS, str(src), "-o", str(lib), *link_args], capture_output=True, text=True)
     if run.returncode in (-signal.SIGINT, -signal.SIGTERM):
         # The compiler was stopped by a Ctrl-C (or SIGTERM) meant for us: an interrupt, not a
         # compile failure to fall back from.
@@ -203,13 +210,80 @@ def _write_atomic(path: Path, data: bytes) -> None:
         raise
 
 
-def load(name: str, structure: dict):
+def load(name: str, structure: dict, opener=None):
     """The cached compiled function of ``structure``, or None (absent, foreign, corrupt, or the
-    cache is off). Never compiles."""
+    cache is off). Never compiles. ``opener(path)``: as in :func:`load_or_build_library`
+    (whose ``link_args`` must then be in ``structure``)."""
     if not enabled():
         return None
     key = _full_key(structure)
-    return _load_entry(name, key, _digest(key))
+    return _load_entry(name, key, _digest(key), opener)
+
+
+def load_or_build_library(sources: dict, name: str, structure: dict, link_args=(), opener=None):
+    """A shared library of hand-written and generated C: loaded from the cache, or compiled.
+
+    The same entries, checks and atomic writes as :func:`load_or_compile`, for a library that
+    is loaded with ``ctypes`` rather than ``casadi.external``.
+
+    Parameters
+    ----------
+    sources : dict
+        File name -> C source text, written side by side; the first one is compiled (it may
+        ``#include`` the others).
+    name : the entry's name (recorded in its header).
+    structure : JSON-serialisable description of everything the library depends on besides
+        the versions, compiler and flags (include a digest of ``sources``).
+    link_args : extra compiler arguments after the output (libraries, rpath); part of the key.
+    opener : callable, optional
+        ``opener(path)`` -> the object returned (default: the path itself).
+
+    Returns
+    -------
+    (object, seconds, loaded) as :func:`load_or_compile`. Raises :class:`CompileError`.
+    """
+    opener = opener or (lambda path: path)
+    t0 = time.perf_counter()
+    structure = dict(structure, link_args=list(link_args))
+    key = _full_key(structure)
+    kd = _digest(key)
+    if enabled():
+        f = _load_entry(name, key, kd, opener)
+        if f is not None:
+            return f, time.perf_counter() - t0, True
+    folder = _entries_dir()
+    persistent = enabled()
+    if persistent:
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            work = Path(tempfile.mkdtemp(dir=folder, prefix=".build-"))
+        except OSError as err:
+            _log.warning("compiled cache %s not writable (%s): compiling privately", folder, err)
+            persistent = False
+    if not persistent:
+        work = Path(tempfile.mkdtemp(dir=_private_dir(), prefix="build-"))
+    try:
+        for file_name, text in sources.items():
+            (work / file_name).write_text(text, encoding="utf-8")
+        lib = _gcc(work / next(iter(sources)), work / f"{name}.so", link_args)
+        if not persistent:
+            return opener(lib), time.perf_counter() - t0, False
+        return opener(_store(lib, folder, kd, key, name)), time.perf_counter() - t0, False
+    finally:
+        if persistent:
+            shutil.rmtree(work, ignore_errors=True)
+
+
+def _store(lib: Path, folder: Path, kd: str, key: dict, name: str) -> Path:
+    """Move a fresh library into the cache under its content digest and write its header."""
+    sha = _file_digest(lib)
+    final = folder / f"{kd}-{sha[:16]}.so"
+    if not final.exists() or _file_digest(final) != sha:
+        _write_atomic(final, lib.read_bytes())
+    header = {"key": key, "name": name, "library": final.name, "sha256": sha,
+              "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    _write_atomic(folder / f"{kd}.json", json.dumps(header, indent=1, sort_keys=True).encode())
+    return final
 
 
 def load_or_compile(build, name: str, structure: dict):
@@ -251,14 +325,7 @@ def load_or_compile(build, name: str, structure: dict):
         lib = _compile(function, work)
         if not persistent:
             return ca.external(name, str(lib)), time.perf_counter() - t0, False
-        sha = _file_digest(lib)
-        final = folder / f"{kd}-{sha[:16]}.so"
-        if not final.exists() or _file_digest(final) != sha:
-            _write_atomic(final, lib.read_bytes())
-        header = {"key": key, "name": name, "library": final.name, "sha256": sha,
-                  "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-        _write_atomic(folder / f"{kd}.json", json.dumps(header, indent=1, sort_keys=True).encode())
-        return ca.external(name, str(final)), time.perf_counter() - t0, False
+        return ca.external(name, str(_store(lib, folder, kd, key, name))), time.perf_counter() - t0, False
     finally:
         if persistent:
             shutil.rmtree(work, ignore_errors=True)

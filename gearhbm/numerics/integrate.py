@@ -41,6 +41,7 @@ import numpy as np
 from gearhbm import caches, fourier
 from gearhbm.validation import is_int as _is_int
 from gearhbm.errors import ArgumentError, ConvergenceError
+from gearhbm.numerics import cvodes_direct
 from gearhbm.numerics.periods import detect_period
 from gearhbm.numerics.settling import settled_period
 from gearhbm.results.records import RMS_ORDERS, SweepResult, contact_regime, mesh_order_rms, rms_unit
@@ -227,8 +228,11 @@ def _integrator(model, n_periods: int, per_period: int, opts: IntegrationOptions
 def _run(model, Pv, y0, n_periods, per_period, opts, Lambda) -> np.ndarray:
     """Integrate n_periods from y0; returns the states on the grid, shape (n*per, 2L)."""
     F = _integrator(model, n_periods, per_period, opts)
+    grid = np.arange(1, n_periods * per_period + 1) / per_period     # F's output times
+    check = lambda: (_integrator(model, 1, 8, opts), np.arange(1, 9) / 8)   # noqa: E731
     try:
-        X = np.array(F(x0=y0, p=Pv)["xf"], dtype=float)
+        # The direct CVODES driver when compiled (same numbers, 3-4x faster), else F itself.
+        X = cvodes_direct.run((type(model), model.shape), F, check, y0, Pv, grid, opts)
     except RuntimeError as e:
         if "KeyboardInterrupt" in str(e):  # CasADi turns Ctrl-C inside CVODES into a RuntimeError
             raise KeyboardInterrupt from None
@@ -238,7 +242,6 @@ def _run(model, Pv, y0, n_periods, per_period, opts, Lambda) -> np.ndarray:
             f"CVODES failed at Lambda = {Lambda:.6g} within {n_periods} period(s) "
             f"(rtol={opts.rtol:g}): {why}. The motion may diverge; otherwise try "
             f"method='bdf' or a larger max_steps.") from None
-    X = X.reshape(2 * model.n_mesh, -1).T
     if not np.all(np.isfinite(X)):
         bad = int(np.argmax(~np.all(np.isfinite(X), axis=1)))
         raise ConvergenceError(
