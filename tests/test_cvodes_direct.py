@@ -67,7 +67,8 @@ def test_cvodes_failure_reads_the_same_through_the_driver(policy):
     assert cvodes_direct.flag_name(-1) == "CV_TOO_MUCH_WORK" and cvodes_direct.flag_name(-999) == "flag -999"
 
 
-def test_rent_or_buy_compiles_only_after_a_compile_worth_of_casadi_time(policy, monkeypatch):
+def test_rent_or_buy_compiles_only_after_a_compile_worth_of_casadi_time(policy, monkeypatch, tmp_path):
+    monkeypatch.setenv("GEARHBM_CACHE_DIR", str(tmp_path))      # nothing compiled yet
     model = GearTrainModel(ModelParams(stiffness=[[1.0]], damping=[[0.1]], force=[0.1],
                                        backlash=[1.0], mesh_stiffness=[[[0.2, 0.0]]]))
     opts = IntegrationOptions(transient_periods=4, max_period=1, record_periods=1)

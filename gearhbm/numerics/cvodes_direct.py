@@ -193,7 +193,7 @@ def expected_compile_seconds() -> float:
 def _build(key, integrator, library=None):
     try:
         r = DirectRunner(integrator, library)
-    except (compiled.CompileError, OSError, AttributeError, RuntimeError) as err:
+    except (compiled.CompileError, OSError, AttributeError, RuntimeError, KeyError, ValueError) as err:
         _log.warning("the direct CVODES driver is not available (%s); NI stays on casadi.integrator",
                      str(err).splitlines()[0] if str(err) else type(err).__name__)
         r = None
@@ -219,7 +219,13 @@ def runner(key, integrator: ca.Function):
     if compile_policy() == "eager":
         return _build(key, integrator)
     if key not in _STRUCTURES:
-        _STRUCTURES[key] = _sources(integrator)["structure"]      # a few ms: codegen, no compile
+        try:
+            _STRUCTURES[key] = _sources(integrator)["structure"]      # a few ms: codegen, no compile
+        except (RuntimeError, KeyError, ValueError) as err:      # a CasADi without daeF/jacF?
+            _log.warning("the direct CVODES driver cannot be generated here (%s); NI stays on "
+                         "casadi.integrator", str(err).splitlines()[0] if str(err) else type(err).__name__)
+            _RUNNERS[key] = None
+            return None
         _SPENT[key] = compiled.interpreted_seconds(NAME, _STRUCTURES[key])
     lib = compiled.load(NAME, dict(_STRUCTURES[key], link_args=list(_LINK)), ctypes.CDLL)
     if lib is not None or _SPENT[key] >= expected_compile_seconds():

@@ -24,6 +24,9 @@ follows the paper (section 4.1, no factor 1/2): for a period-1 motion it is
 sqrt(A_1^2 + A_2^2 + A_3^2) with A_r the amplitude of harmonic r of w0 = Lambda / q; for a
 period-m motion the subharmonics up to the same frequency are included.
 
+Once compiled (rent-or-buy, :mod:`gearhbm.numerics.cvodes_direct`) the same CVODES runs through
+a direct C driver: the same numbers to the last bit, ~3x less time per point.
+
 The exact dead zone (fmax/fmin) is integrated as it is: the right-hand side is continuous with
 kinks in its derivative, which the error control of CVODES handles by shortening steps near
 contact changes (no event location is needed for the accuracy asked here).
