@@ -52,16 +52,19 @@ def rel_diff(a, b):
 
 
 def pointwise(model, ref, y0, opts):
-    """casadi.integrator and the driver, alternating, from the reference sweep's entry states."""
+    """casadi.integrator and the driver, alternating, from the reference sweep's entry states
+    (the driver is built before: the switch is the environment variable alone)."""
+    use("eager")
+    integrate.steady_state(model, float(ref.Lambda[0]), y0, opts.replace(transient_periods=1))
     t_casadi = t_direct = 0.0
     same = True
     for i, lam in enumerate(ref.Lambda):
         start = y0 if i == 0 else ref.final_state[i - 1]
-        use("never")
+        os.environ["GEARHBM_COMPILE"] = "never"      # read at every call; the runner is kept
         t0 = time.perf_counter()
         a = integrate.steady_state(model, float(lam), start, opts)
         t1 = time.perf_counter()
-        use("eager")
+        os.environ["GEARHBM_COMPILE"] = "eager"
         t2 = time.perf_counter()
         b = integrate.steady_state(model, float(lam), start, opts)
         t3 = time.perf_counter()
@@ -112,10 +115,10 @@ def main(argv=None):
         print(f"{d:>4}: casadi.integrator {tc / n * 1e3:.1f} ms/point, driver {td / n * 1e3:.1f} ms/point "
               f"({tc / td:.2f}x), bit-identical: {identical(rd, rc)}; adaptive + driver "
               f"{ta / n * 1e3:.1f} ms/point ({tc / ta:.2f}x)")
-        periodic = (rc.period > 0) & (ra.period > 0)
+        same = (rc.period > 0) & (ra.period == rc.period)
         diff = rel_diff(ra.rms, rc.rms)
         print(f"      adaptive: period differs at {int(np.sum(ra.period != rc.period))} points, largest relative "
-              f"rms difference {np.max(diff[periodic], initial=0.0):.2e} (periodic points), mean transient "
+              f"rms difference {np.max(diff[same], initial=0.0):.2e} (periodic points of the same period), mean transient "
               f"{np.mean(ra.transient):.0f} periods")
         if not args.no_pointwise:
             pc, pd, same = pointwise(model, rc, y0, fixed)

@@ -212,10 +212,10 @@ def runner(key, integrator: ca.Function):
     compiled cache, or once :func:`charge` has counted a compile's worth of CasADi time
     (at once with ``GEARHBM_COMPILE=eager``).
     """
+    if not _available():          # GEARHBM_COMPILE=never (read at each call) or not Linux
+        return None
     if key in _RUNNERS:
         return _RUNNERS[key]
-    if not _available():
-        return None
     if compile_policy() == "eager":
         return _build(key, integrator)
     if key not in _STRUCTURES:
