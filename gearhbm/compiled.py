@@ -242,9 +242,20 @@ def load_or_build_library(sources: dict, name: str, structure: dict, link_args=(
     -------
     (object, seconds, loaded) as :func:`load_or_compile`. Raises :class:`CompileError`.
     """
-    opener = opener or (lambda path: path)
-    t0 = time.perf_counter()
     structure = dict(structure, link_args=list(link_args))
+
+    def make(work: Path) -> Path:
+        for file_name, text in sources.items():
+            (work / file_name).write_text(text, encoding="utf-8")
+        return _gcc(work / next(iter(sources)), work / f"{name}.so", link_args)
+    return _cached_build(name, structure, make, opener or (lambda path: path))
+
+
+def _cached_build(name: str, structure: dict, make, opener):
+    """(object, seconds, loaded): the cache entry of ``structure`` opened by ``opener(path)``,
+    or ``make(work_folder)`` -> a fresh library, stored in the cache (written to a temporary
+    name, then renamed) and opened; compiled privately when the cache is off or not writable."""
+    t0 = time.perf_counter()
     key = _full_key(structure)
     kd = _digest(key)
     if enabled():
@@ -263,9 +274,7 @@ def load_or_build_library(sources: dict, name: str, structure: dict, link_args=(
     if not persistent:
         work = Path(tempfile.mkdtemp(dir=_private_dir(), prefix="build-"))
     try:
-        for file_name, text in sources.items():
-            (work / file_name).write_text(text, encoding="utf-8")
-        lib = _gcc(work / next(iter(sources)), work / f"{name}.so", link_args)
+        lib = make(work)
         if not persistent:
             return opener(lib), time.perf_counter() - t0, False
         return opener(_store(lib, folder, kd, key, name)), time.perf_counter() - t0, False
@@ -302,33 +311,8 @@ def load_or_compile(build, name: str, structure: dict):
     (function, seconds, loaded): the external function, the time spent, and whether it came
     from the cache. Raises :class:`CompileError` when compiling fails.
     """
-    t0 = time.perf_counter()
-    key = _full_key(structure)
-    kd = _digest(key)
-    if enabled():
-        f = _load_entry(name, key, kd)
-        if f is not None:
-            return f, time.perf_counter() - t0, True
-    function = build()
-    folder = _entries_dir()
-    persistent = enabled()
-    if persistent:
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            work = Path(tempfile.mkdtemp(dir=folder, prefix=".build-"))
-        except OSError as err:
-            _log.warning("compiled cache %s not writable (%s): compiling privately", folder, err)
-            persistent = False
-    if not persistent:
-        work = Path(tempfile.mkdtemp(dir=_private_dir(), prefix="build-"))
-    try:
-        lib = _compile(function, work)
-        if not persistent:
-            return ca.external(name, str(lib)), time.perf_counter() - t0, False
-        return ca.external(name, str(_store(lib, folder, kd, key, name))), time.perf_counter() - t0, False
-    finally:
-        if persistent:
-            shutil.rmtree(work, ignore_errors=True)
+    return _cached_build(name, structure, lambda work: _compile(build(), work),
+                         lambda path: ca.external(name, str(path)))
 
 
 def _usage_path(name: str, structure: dict) -> Path:
