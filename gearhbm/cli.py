@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 from pathlib import Path
@@ -367,8 +368,25 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+# BLAS libraries that read their thread count from the environment when they load.
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def single_threaded_blas() -> None:
+    """One BLAS thread per process unless the user set a count: the solves are small (a
+    multi-threaded OpenBLAS spends 10-50x longer in them on a busy machine), and a threaded BLAS
+    sums in an order that depends on the thread count, so a committed study would not rerun
+    bit for bit. Only before NumPy loads (later the library has read its setting), and
+    inherited by the worker processes."""
+    if "numpy" in sys.modules:
+        return
+    for name in BLAS_THREAD_VARIABLES:
+        os.environ.setdefault(name, "1")
+
+
 def main(argv=None) -> int:
     """Entry point of the ``gearhbm`` console script; returns the exit code."""
+    single_threaded_blas()
     from gearhbm.study.interrupts import INTERRUPTS
     args = build_parser().parse_args(argv)
     try:
