@@ -69,6 +69,14 @@ def test_a_multi_frequency_study_traces_the_torus_and_compares_it_with_ni(tmp_pa
     ((IN_LAMBDA, IN_KAPPA), "ni"),                                                 # NI sweeps are in Lambda
     ((IN_LAMBDA, IN_KAPPA.replace("stop = 0.3", "stop = 1.2").split("[ni]")[0] + "[xni]\n"),
      "continuation.stop"),                                                         # kappa 1.2: kappa(t) < 0
+    (("time_points = [16, 16]", "time_points = [16, 16]\nlocked_harmonics = 40"),
+     "hbm.locked_harmonics"),                                                      # sqrt(2): no common period
+    (("time_points = [16, 16]", "time_points = [16, 16]\nlocked_time_points = 100"),
+     "hbm.locked_time_points"),                                                    # Q without R
+    (("time_points = [16, 16]", "time_points = [16, 16]\nlocked_harmonics = 40\nlocked_time_points = 60"),
+     "hbm.locked_time_points"),                                                    # Q < 2 R + 1
+    (("method = \"multi_frequency\"\nharmonics = [4, 4]\ntime_points = [16, 16]\nmesh_ratios = [1, 1.4142135623730951]",
+      "locked_harmonics = 40"), "hbm.locked_harmonics"),                           # period-one studies
 ])
 def test_bad_multi_frequency_studies_are_refused_naming_the_field(change, field):
     text = STUDY.replace(*change)
