@@ -20,8 +20,8 @@ from gearhbm import fourier
 from gearhbm.errors import ArgumentError, ConvergenceError
 from gearhbm.model.equations import GearTrainModel
 from gearhbm.numerics.hbm import HarmonicBalance
-from gearhbm.results.records import mesh_order_rms
 from gearhbm.numerics.torus_stability import common_cycles, monodromy_stability
+from gearhbm.results.records import mesh_order_rms
 
 
 @dataclass(frozen=True)
@@ -65,13 +65,13 @@ class LockedHB:
     def __init__(self, hb, harmonics: int, time_points: int | None = None):
         q = common_cycles(hb.excitation.rates)
         if q is None:
-            raise ArgumentError("hbm.locked_harmonics", harmonics, "only for commensurate bases (a common period "
+            raise ArgumentError("harmonics", harmonics, "only for commensurate bases (a common period "
                                 f"of at most 64 mesh-1 cycles; these are {hb.excitation.rates})")
         if not isinstance(harmonics, (int, np.integer)) or isinstance(harmonics, bool) or harmonics < 1:
-            raise ArgumentError("hbm.locked_harmonics", harmonics, "an integer >= 1")
+            raise ArgumentError("harmonics", harmonics, "an integer >= 1")
         self.q, self.R = int(q), int(harmonics)
         self.Q = int(time_points) if time_points is not None else 4 * self.R
-        fourier.check_sizes(self.R, self.Q, "hbm.locked_harmonics", "hbm.locked_time_points")
+        fourier.check_sizes(self.R, self.Q, "harmonics", "time_points")
         self._hb, self._mf = None, hb
 
     def _period_one(self, m: int) -> HarmonicBalance:
