@@ -134,7 +134,10 @@ def test_quasi_periodic_response_matches_numerical_integration(Lambda, approach)
     z = hb.coefficients() @ mf.basis.synthesis_matrix().T
     assert (z.min(axis=1) < PAPER.backlash).any()           # teeth separate: a nonlinear motion
     y0 = np.concatenate([hb.samples([0.0])[:, 0], np.zeros(2)])
-    T0, T1 = 250.0, 650.0
+    # 200 mesh-1 cycles after the transient: the curve test needs that many section points (with 47
+    # at Lambda = 0.75 their largest phase gap is 0.27 of the spread, above its threshold)
+    T0 = 250.0
+    T1 = T0 + 200 * 2 * np.pi / Lambda
     sol = solve_ivp(_numpy_rhs(PAPER, mf.excitation.rates, Lambda), (0, T1), y0, method="DOP853",
                     rtol=1e-8, atol=1e-10, dense_output=True, max_step=0.2)
     t = np.arange(T0, T1, 0.05)
