@@ -35,8 +35,8 @@ class LockedPoint:
 
 
 class PeriodicOrbit:
-    """A period-one HB solution seen as the torus stability code sees a torus point: z(t) and
-    z'(t) at any t, the base rates and Lambda (so :func:`monodromy_stability` applies as is)."""
+    """A period-one HB solution seen as the torus stability code sees a torus point: z(t) at
+    any t, the base rates and Lambda (so :func:`monodromy_stability` applies as is)."""
 
     def __init__(self, solution, rates, q: int):
         self.coefficients = solution.coefficients()
@@ -46,10 +46,6 @@ class PeriodicOrbit:
 
     def samples(self, t) -> np.ndarray:
         return fourier.evaluate(self.coefficients, self.w0 * np.atleast_1d(np.asarray(t, float)))
-
-    def velocities(self, t) -> np.ndarray:
-        D = fourier.derivative_matrix((self.coefficients.shape[1] - 1) // 2)
-        return fourier.evaluate(self.w0 * self.coefficients @ D.T, self.w0 * np.atleast_1d(np.asarray(t, float)))
 
 
 class LockedHB:
@@ -83,10 +79,12 @@ class LockedHB:
             self._hb = HarmonicBalance(model, self.R, self.Q, period_multiple=m)
         return self._hb
 
-    def solve(self, Lambda: float, t: np.ndarray, z: np.ndarray, period: int, samples_per_cycle: int) -> LockedPoint:
+    def solve(self, Lambda: float, t: np.ndarray, z: np.ndarray, period: int, samples_per_cycle: int,
+              stability: bool = True) -> LockedPoint:
         """Period-one HB at Lambda from the last `period` mesh-1 cycles of the NI record z(t)
-        (L x len(t), `samples_per_cycle` equally spaced samples per cycle, t in model time).
-        Raises ConvergenceError when it does not converge."""
+        (L x len(t), `samples_per_cycle` equally spaced samples per cycle, t in model time), with
+        the monodromy of its orbit when `stability` (else ``stable`` is None). Raises
+        ConvergenceError when it does not converge."""
         if period % self.q:
             raise ArgumentError("period", period, f"a multiple of the common period {self.q}")
         hb = self._period_one(period // self.q)
@@ -96,8 +94,10 @@ class LockedHB:
         if not sol.success:
             raise ConvergenceError(f"period-one HB (R = {self.R}) at a phase-locked point, Lambda = {Lambda:g}: "
                                    f"{sol.message}")
-        orbit = PeriodicOrbit(sol, self._mf.excitation.rates, self.q)
-        st = monodromy_stability(orbit, self._mf.excitation, period).stable
+        st = None
+        if stability:
+            orbit = PeriodicOrbit(sol, self._mf.excitation.rates, self.q)
+            st = monodromy_stability(orbit, self._mf.excitation, period).stable
         return LockedPoint(sol.rms(), ni_rms, st, self.R)
 
 

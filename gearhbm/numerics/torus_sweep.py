@@ -105,6 +105,18 @@ def ni_from_torus(hb: MultiFrequencyHB, solution, options: TorusSweepOptions | N
                           solution.own_order_rms(ex.base_of))
 
 
+def _settle_and_record(y, lam, s0, opts, settle, record, grid) -> tuple:
+    """From state y at mesh-1 cycle s0: settle ``opts.transient`` cycles, then record
+    ``opts.record`` more. Returns (X (2L x n) the record, t its times, the mesh-1 section (one
+    row per cycle), the cycle count at the end of the record)."""
+    y = np.asarray(settle(x0=y, p=[lam, s0])["xf"]).ravel()
+    s1 = s0 + opts.transient
+    X = np.asarray(record(x0=y, p=[lam, s1])["xf"])
+    t = 2 * np.pi * (s1 + grid) / lam
+    spc = opts.samples_per_cycle
+    return X, t, X[:, spc - 1::spc].T, s1 + opts.record
+
+
 def _ni_from_torus(sol, lam, s0, hb, ex, opts, settle, record, grid, hb_rms) -> tuple:
     """Integrate from the HB torus state at cycle s0 (a side run: the sweep's own state is kept):
     (1 if the record after `transient` cycles is on a torus or periodic, else 0; its largest rms
@@ -112,12 +124,8 @@ def _ni_from_torus(sol, lam, s0, hb, ex, opts, settle, record, grid, hb_rms) -> 
     L = ex.n_coordinates
     t0 = np.array([2 * np.pi * s0 / lam])
     y = np.concatenate([sol.samples(t0)[:, 0], sol.velocities(t0)[:, 0]])
-    y = np.asarray(settle(x0=y, p=[lam, s0])["xf"]).ravel()
-    s1 = s0 + opts.transient
-    X = np.asarray(record(x0=y, p=[lam, s1])["xf"])
-    t = 2 * np.pi * (s1 + grid) / lam
+    X, t, section, _ = _settle_and_record(y, lam, s0, opts, settle, record, grid)
     spc = opts.samples_per_cycle
-    section = X[:, spc - 1::spc].T
     # on the torus: a closed section curve or, for commensurate bases, a repeating section (its
     # q points are too few for the curve test)
     stays = (_period(section, opts.max_period, opts.period_tol) > 0
@@ -191,13 +199,8 @@ def sweep_torus(hb: MultiFrequencyHB, lams, options: TorusSweepOptions | None = 
     s0, previous = 0.0, None
     spc = opts.samples_per_cycle
     for i, lam in enumerate(np.asarray(lams, float)):
-        y = np.asarray(settle(x0=y, p=[lam, s0])["xf"]).ravel()
-        s0 += opts.transient
-        X = np.asarray(record(x0=y, p=[lam, s0])["xf"])                      # 2L x n
-        t = 2 * np.pi * (s0 + grid) / lam
-        section = X[:, spc - 1::spc].T                                       # state at each whole cycle
+        X, t, section, s0 = _settle_and_record(y, lam, s0, opts, settle, record, grid)   # X: 2L x n
         y = X[:, -1].copy()
-        s0 += opts.record
         period = _period(section, opts.max_period, opts.period_tol)
         curve = torus_test(section, t[spc - 1::spc], lam, ex.rates[1]) if len(ex.rates) > 1 else None
         fit = fit_torus(t, X[:L], hb.basis, ex.rates, lam)
@@ -220,9 +223,9 @@ def sweep_torus(hb: MultiFrequencyHB, lams, options: TorusSweepOptions | None = 
             hb_rms, diff = [np.nan] * L, np.nan
             if locked is not None and period > 0:
                 try:
-                    lp = locked.solve(lam, t, X[:L], period, spc)
+                    lp = locked.solve(lam, t, X[:L], period, spc, stability)
                     hb_rms, ni_rms, is_locked = lp.hb_rms, lp.ni_rms, 1
-                    diff, st = _max_rel_diff(hb_rms, ni_rms), (lp.stable if stability else None)
+                    diff, st = _max_rel_diff(hb_rms, ni_rms), lp.stable
                 except ConvergenceError:
                     pass
         cols["hb_seed"].append(seed)
