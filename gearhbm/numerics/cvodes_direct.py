@@ -106,10 +106,12 @@ class DirectRunner:
     integrator : casadi.Function
         A CVODES integrator of the NI (:func:`gearhbm.numerics.integrate`); only its ``daeF``
         and ``jacF`` are used, so one runner serves every output grid of that model structure.
+    library : a loaded library of these sources (from the compiled cache), or None to load or build it.
+    sources : ``_sources(integrator)`` when the caller has generated them already.
     """
 
-    def __init__(self, integrator: ca.Function, library=None):
-        src = _sources(integrator)
+    def __init__(self, integrator: ca.Function, library=None, sources: dict | None = None):
+        src = _sources(integrator) if sources is None else sources
         self.nx, self.structure = src["nx"], src["structure"]
         self._arrays = src["arrays"]
         self._patterns = (ctypes.c_void_p * 7)(*[a.ctypes.data for a in self._arrays])
@@ -149,14 +151,14 @@ class DirectRunner:
 # CasADi integration time charged to it so far.
 _SPENT: dict = {}
 _UNSAVED: dict = {}
-_STRUCTURES: dict = {}
+_SOURCES: dict = {}          # per key: the generated sources (their "structure" keys the cache)
 _COMPILE_SECONDS: list = []
 
 
 def _forget() -> None:
     _save_usage()
     _SPENT.clear()
-    _STRUCTURES.clear()
+    _SOURCES.clear()
 
 
 _RUNNERS: dict = caches.register("ni_direct", {}, on_clear=_forget)
@@ -192,7 +194,7 @@ def expected_compile_seconds() -> float:
 
 def _build(key, integrator, library=None):
     try:
-        r = DirectRunner(integrator, library)
+        r = DirectRunner(integrator, library, _SOURCES.get(key))
     except (compiled.CompileError, OSError, AttributeError, RuntimeError, KeyError, ValueError) as err:
         _log.warning("the direct CVODES driver is not available (%s); NI stays on casadi.integrator",
                      str(err).splitlines()[0] if str(err) else type(err).__name__)
@@ -218,16 +220,16 @@ def runner(key, integrator: ca.Function):
         return _RUNNERS[key]
     if compile_policy() == "eager":
         return _build(key, integrator)
-    if key not in _STRUCTURES:
+    if key not in _SOURCES:
         try:
-            _STRUCTURES[key] = _sources(integrator)["structure"]      # a few ms: codegen, no compile
+            _SOURCES[key] = _sources(integrator)      # a few ms: codegen, no compile (kept for the build)
         except (RuntimeError, KeyError, ValueError) as err:      # a CasADi without daeF/jacF?
             _log.warning("the direct CVODES driver cannot be generated here (%s); NI stays on "
                          "casadi.integrator", str(err).splitlines()[0] if str(err) else type(err).__name__)
             _RUNNERS[key] = None
             return None
-        _SPENT[key] = compiled.interpreted_seconds(NAME, _STRUCTURES[key])
-    lib = compiled.load(NAME, dict(_STRUCTURES[key], link_args=list(_LINK)), ctypes.CDLL)
+        _SPENT[key] = compiled.interpreted_seconds(NAME, _SOURCES[key]["structure"])
+    lib = compiled.load(NAME, dict(_SOURCES[key]["structure"], link_args=list(_LINK)), ctypes.CDLL)
     if lib is not None or _SPENT[key] >= expected_compile_seconds():
         return _build(key, integrator, lib)
     return None
@@ -235,7 +237,7 @@ def runner(key, integrator: ca.Function):
 
 def charge(key, seconds: float) -> None:
     """Count ``seconds`` of CasADi integration of this structure towards a compile."""
-    if key in _STRUCTURES and _RUNNERS.get(key, False) is False:
+    if key in _SOURCES and _RUNNERS.get(key, False) is False:
         _SPENT[key] = _SPENT.get(key, 0.0) + seconds
         _UNSAVED[key] = _UNSAVED.get(key, 0.0) + seconds
 
@@ -280,6 +282,6 @@ def run(key, integrator: ca.Function, check, x0, P, tout, opts) -> np.ndarray:
 def _save_usage() -> None:
     """Record the CasADi integration time not yet recorded, for later processes' rent-or-buy."""
     for key, sec in list(_UNSAVED.items()):
-        if sec > 0 and key in _STRUCTURES and _RUNNERS.get(key) is None:
-            compiled.add_interpreted_seconds(NAME, _STRUCTURES[key], sec)
+        if sec > 0 and key in _SOURCES and _RUNNERS.get(key) is None:
+            compiled.add_interpreted_seconds(NAME, _SOURCES[key]["structure"], sec)
         _UNSAVED[key] = 0.0
