@@ -238,7 +238,8 @@ class MultiFrequencyHB:
         E_np, A_np = basis.synthesis_matrix(), basis.analysis_matrix()
         E, A = ca.DM(E_np), ca.DM(A_np)
         D_np = basis.derivative_matrix(ex.rates)
-        D, D2 = ca.DM(D_np), ca.DM(D_np @ D_np)
+        D2_np = D_np @ D_np                       # diagonal: -omega_k^2 on each pair
+        D, D2 = ca.DM(D_np), ca.DM(D2_np)
         w = basis.coefficient_frequencies(ex.rates)
         W = ca.DM(ex.W)
         p = ca.MX.sym("p")
@@ -288,7 +289,7 @@ class MultiFrequencyHB:
         rows = ca.repmat(s, 1, nc)
         scaled = [ca.reshape(ca.mtimes(T, wc[:, l]), nc, nc) * rows for l in range(L)]
         sD = ca.mtimes(ca.diag(s * lam), ca.DM(ca.sparsify(D)))
-        sD2 = ca.diag(s * lam**2 * ca.DM(np.diag(D_np @ D_np)))
+        sD2 = ca.diag(s * lam**2 * ca.DM(np.diag(D2_np)))
         blocks = [[None] * L for _ in range(L)]
         for i in range(L):
             for j in range(L):
